@@ -1,0 +1,94 @@
+"""Backbone registry: which PaliGemma to build, and from where (pretrained weights or seeded random init).
+
+``paligemma-3b-pt-224`` holds the real shapes (so it can be built on the ``meta`` device with no
+download) and loads weights from a local folder or the hub. ``paligemma-tiny`` is a seeded
+random-init PaliGemma small enough to train on a CPU in seconds, with a byte-level text tokenizer,
+so tests and the demo need no network at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from draccus import ChoiceRegistry
+
+from prismatic_cab.conf.validation import require, require_choice
+
+ATTN_IMPLEMENTATIONS = ("sdpa", "eager")  # flash-attention cannot express the prefix-LM mask
+
+
+@dataclass
+class BackboneConfig(ChoiceRegistry):
+    attn_implementation: str = "sdpa"        # "sdpa" | "eager"; attention kernel of the vision and text towers
+
+    @classmethod
+    def default_choice_name(cls) -> str:
+        return "paligemma-tiny"
+
+    @property
+    def backbone_id(self) -> str:
+        return self.get_choice_name(type(self))
+
+    def __post_init__(self) -> None:
+        require_choice(self.attn_implementation, "model.backbone.attn_implementation", ATTN_IMPLEMENTATIONS)
+
+
+@BackboneConfig.register_subclass("paligemma-3b-pt-224")
+@dataclass
+class PaliGemma3BConfig(BackboneConfig):
+    pretrained: str = "google/paligemma-3b-pt-224"   # local folder or hub id of the HF checkpoint
+    load_weights: bool = True                        # False: random init with the real shapes (meta/shape checks)
+    tokenizer: str = ""                              # HF tokenizer folder/id; "" = same as `pretrained`
+
+    # The released checkpoint's shapes (google/paligemma-3b-pt-224 config.json); checked on load.
+    image_size: int = 224
+    patch_size: int = 14
+    vision_hidden_size: int = 1152
+    vision_num_layers: int = 27
+    vision_num_heads: int = 16
+    vision_intermediate_size: int = 4304
+    text_hidden_size: int = 2048
+    text_num_layers: int = 18
+    text_num_heads: int = 8
+    text_num_kv_heads: int = 1
+    text_head_dim: int = 256
+    text_intermediate_size: int = 16384
+    text_vocab_size: int = 257216
+    image_token_index: int = 257152
+    init_seed: int = 0                               # seed of the random init when load_weights is False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(bool(self.pretrained), "model.backbone.pretrained", "a local folder or hub id", self.pretrained)
+
+
+@BackboneConfig.register_subclass("paligemma-tiny")
+@dataclass
+class PaliGemmaTinyConfig(BackboneConfig):
+    image_size: int = 224                # frames stay 224x224 so data is shared with the 3B config
+    patch_size: int = 32                 # 7x7 = 49 vision tokens per frame
+    vision_hidden_size: int = 32
+    vision_num_layers: int = 1
+    vision_num_heads: int = 2
+    vision_intermediate_size: int = 64
+    text_hidden_size: int = 64
+    text_num_layers: int = 2
+    text_num_heads: int = 2
+    text_num_kv_heads: int = 1
+    text_head_dim: int = 32
+    text_intermediate_size: int = 128
+    init_seed: int = 0                   # the random init is a pure function of this seed
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("image_size", "patch_size", "vision_hidden_size", "vision_num_layers", "vision_num_heads",
+                     "vision_intermediate_size", "text_hidden_size", "text_num_layers", "text_num_heads",
+                     "text_num_kv_heads", "text_head_dim", "text_intermediate_size"):
+            value = getattr(self, name)
+            require(isinstance(value, int) and value > 0, f"model.backbone.{name}", "a positive integer", value)
+        require(self.image_size % self.patch_size == 0, "model.backbone.patch_size",
+                f"a divisor of image_size={self.image_size}", self.patch_size)
+        require(self.vision_hidden_size % self.vision_num_heads == 0, "model.backbone.vision_num_heads",
+                f"a divisor of vision_hidden_size={self.vision_hidden_size}", self.vision_num_heads)
+        require(self.text_num_heads % self.text_num_kv_heads == 0, "model.backbone.text_num_kv_heads",
+                f"a divisor of text_num_heads={self.text_num_heads}", self.text_num_kv_heads)

@@ -1,0 +1,78 @@
+"""Completion-head registry: CaB's BPT posterior and the four scalar baselines of the paper.
+
+Every head reads the same per-step readout positions of the same backbone; only CaB (with
+``how_on``) lets actions condition on its output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from draccus import ChoiceRegistry
+
+from prismatic_cab.conf.validation import require
+
+
+@dataclass
+class CompletionConfig(ChoiceRegistry):
+    @classmethod
+    def default_choice_name(cls) -> str:
+        return "bpt"
+
+    @property
+    def head_id(self) -> str:
+        return self.get_choice_name(type(self))
+
+    @property
+    def conditions_actions(self) -> bool:
+        """Whether action tokens may see the completion token (CaB-How); baselines never do."""
+        return False
+
+
+@CompletionConfig.register_subclass("bpt")
+@dataclass
+class BPTCompletionConfig(CompletionConfig):
+    K: int = 20                          # BPT window radius in steps (|Y| = 2*floor((K-1)/2) + 2)
+    how_on: bool = True                  # CaB-How: actions attend the same step's BPT token (False = How-OFF)
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.K, int) and self.K >= 2, "model.completion.K", "an integer >= 2", self.K)
+
+    @property
+    def conditions_actions(self) -> bool:
+        return self.how_on
+
+
+@CompletionConfig.register_subclass("binary")
+@dataclass
+class BinaryCompletionConfig(CompletionConfig):
+    """Done/not-done logit (done once t >= t*); score = P(done), switched by a dwell rule."""
+
+
+@CompletionConfig.register_subclass("hazard")
+@dataclass
+class HazardCompletionConfig(CompletionConfig):
+    """Discrete-time hazard P(event at t | not before t); score = hazard, summed over L by the wrapper."""
+
+
+@dataclass
+class _RegressionCompletionConfig(CompletionConfig):
+    horizon: int = 200                   # regression clip D in steps (targets are divided by D)
+    K: int = 20                          # proximity radius of the score max(0, K - |.|)
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.horizon, int) and self.horizon > 0, "model.completion.horizon",
+                "a positive integer", self.horizon)
+        require(isinstance(self.K, int) and self.K > 0, "model.completion.K", "a positive integer", self.K)
+
+
+@CompletionConfig.register_subclass("progress")
+@dataclass
+class ProgressCompletionConfig(_RegressionCompletionConfig):
+    """Step-to-event regression clip(t* - t, 0, D), pre-event only (STG); score = max(0, K - tte)."""
+
+
+@CompletionConfig.register_subclass("signed-distance")
+@dataclass
+class SignedDistanceCompletionConfig(_RegressionCompletionConfig):
+    """Signed distance regression clip(t - t*, -D, D); score = max(0, K - |d|)."""

@@ -1,0 +1,42 @@
+"""The policy model config: backbone + completion head + action tokens + sequence shape."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from prismatic_cab.conf.backbones import BackboneConfig, PaliGemmaTinyConfig
+from prismatic_cab.conf.completion import BPTCompletionConfig, CompletionConfig
+from prismatic_cab.conf.validation import require
+
+
+@dataclass
+class ActionTokenConfig:
+    camera_binsize: float = 1.0          # mu-law camera bins (JarvisVLA / paper: 1, 10, 20 -> 21x21 = 441)
+    camera_maxval: float = 10.0
+    camera_mu: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("camera_binsize", "camera_maxval", "camera_mu"):
+            require(getattr(self, name) > 0, f"model.actions.{name}", "a positive number", getattr(self, name))
+        n = 2 * self.camera_maxval / self.camera_binsize
+        require(abs(n - round(n)) < 1e-9, "model.actions.camera_binsize",
+                f"a divisor of 2*camera_maxval={2 * self.camera_maxval}", self.camera_binsize)
+
+
+@dataclass
+class ModelConfig:
+    backbone: BackboneConfig = field(default_factory=PaliGemmaTinyConfig)
+    completion: CompletionConfig = field(default_factory=BPTCompletionConfig)
+    actions: ActionTokenConfig = field(default_factory=ActionTokenConfig)
+
+    num_frames: int = 4                  # F most recent RGB frames in the prefix
+    chunk_len: int = 6                   # C action steps per training example
+    inference_chunk_len: int = 4         # steps decoded per policy call at evaluation
+    max_text_len: int = 48               # instruction tokens kept (incl. BOS and the newline)
+    label_smoothing: float = 0.0         # on the BPT/button/mouse cross-entropies
+
+    def __post_init__(self) -> None:
+        for name in ("num_frames", "chunk_len", "inference_chunk_len", "max_text_len"):
+            value = getattr(self, name)
+            require(isinstance(value, int) and value >= 1, f"model.{name}", "an integer >= 1", value)
+        require(0.0 <= self.label_smoothing < 1.0, "model.label_smoothing", "a float in [0, 1)", self.label_smoothing)

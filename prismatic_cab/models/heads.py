@@ -1,0 +1,148 @@
+"""Completion heads: CaB's BPT posterior and the four scalar baselines, each with loss and switching score.
+
+All heads read the same completion readout positions (START / MOUSE_{t-1}, see ``layout``), so the
+comparison with CaB differs only in the head. ``score`` is the per-step scalar s_t that the
+switching wrapper aggregates over L steps and thresholds with one global theta.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from prismatic_cab.completion.bpt import BPTVocab
+from prismatic_cab.completion.targets import baseline_targets
+from prismatic_cab.conf.completion import (
+    BinaryCompletionConfig,
+    BPTCompletionConfig,
+    CompletionConfig,
+    HazardCompletionConfig,
+    ProgressCompletionConfig,
+    SignedDistanceCompletionConfig,
+)
+
+Parts = dict[str, tuple[torch.Tensor, torch.Tensor]]  # name -> (sum over targets, number of targets)
+
+
+def masked_cross_entropy(logits: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor,
+                         label_smoothing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sum and count of token cross-entropies over ``mask`` (logits upcast to fp32)."""
+    ce = F.cross_entropy(logits.float().flatten(0, -2), labels.flatten(), reduction="none",
+                         label_smoothing=label_smoothing).view_as(labels)
+    mask = mask.to(ce.dtype)
+    return (ce * mask).sum(), mask.sum()
+
+
+def _init_linear(layer: nn.Linear, std: float = 0.02) -> nn.Linear:
+    nn.init.normal_(layer.weight, std=std)
+    if layer.bias is not None:
+        nn.init.zeros_(layer.bias)
+    return layer
+
+
+class BPTHead(nn.Module):
+    """Categorical posterior p_t(y) over the BPT vocabulary; loss = CE against the event-derived label."""
+
+    kind = "bpt"
+
+    def __init__(self, cfg: BPTCompletionConfig, hidden_size: int, label_smoothing: float = 0.0) -> None:
+        super().__init__()
+        self.vocab = BPTVocab(cfg.K)
+        self.label_smoothing = label_smoothing
+        self.proj = _init_linear(nn.Linear(hidden_size, self.vocab.size, bias=False))
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        return self.proj(hidden)
+
+    def loss(self, logits: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
+             step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
+        total, count = masked_cross_entropy(logits, bpt_ids, step_mask, self.label_smoothing)
+        correct = ((logits.argmax(-1) == bpt_ids) & step_mask).sum()
+        return {"bpt": (total, count)}, {"bpt_correct": correct.float()}
+
+    def score(self, logits: torch.Tensor, kernel: str = "full") -> torch.Tensor:
+        return self.vocab.score(logits.float().softmax(-1), kernel)
+
+
+class _ScalarHead(nn.Module):
+    """One scalar per step from the completion readout."""
+
+    kind = "scalar"
+
+    def __init__(self, cfg: CompletionConfig, hidden_size: int) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.proj = _init_linear(nn.Linear(hidden_size, 1))
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        return self.proj(hidden).squeeze(-1)
+
+    @property
+    def horizon(self) -> int:
+        return getattr(self.cfg, "horizon", 1)
+
+    def loss(self, pred: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
+             step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
+        per_step, weight = self._per_step_loss(pred.float(), event_offset)
+        weight = weight * step_mask.float()
+        return {"completion": ((per_step * weight).sum(), weight.sum())}, {}
+
+    def _per_step_loss(self, pred, event_offset):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class BinaryHead(_ScalarHead):
+    """Done logit (done once t >= t*): BCE; score = P(done)."""
+
+    def _per_step_loss(self, pred, event_offset):
+        t = baseline_targets(event_offset, self.horizon)
+        return F.binary_cross_entropy_with_logits(pred, t.done, reduction="none"), torch.ones_like(pred)
+
+    def score(self, pred: torch.Tensor) -> torch.Tensor:
+        return pred.float().sigmoid()
+
+
+class HazardHead(_ScalarHead):
+    """Discrete-time hazard: BCE of 'event now' on at-risk steps (t <= t*); score = hazard."""
+
+    def _per_step_loss(self, pred, event_offset):
+        t = baseline_targets(event_offset, self.horizon)
+        return F.binary_cross_entropy_with_logits(pred, t.hazard_event, reduction="none"), t.hazard_at_risk
+
+    def score(self, pred: torch.Tensor) -> torch.Tensor:
+        return pred.float().sigmoid()
+
+
+class ProgressHead(_ScalarHead):
+    """Time-to-event regression (targets / D), pre-event only (STG); score = max(0, K - tte)."""
+
+    def _per_step_loss(self, pred, event_offset):
+        t = baseline_targets(event_offset, self.horizon)
+        return (pred - t.time_to_event) ** 2, t.time_to_event_mask
+
+    def score(self, pred: torch.Tensor) -> torch.Tensor:
+        tte = pred.float().clamp(0.0, 1.0) * self.horizon
+        return (self.cfg.K - tte).clamp_min(0.0)
+
+
+class SignedDistanceHead(_ScalarHead):
+    """Signed distance regression clip(t - t*, -D, D) / D; score = max(0, K - |d|)."""
+
+    def _per_step_loss(self, pred, event_offset):
+        t = baseline_targets(event_offset, self.horizon)
+        return (pred - t.signed_distance) ** 2, torch.ones_like(pred)
+
+    def score(self, pred: torch.Tensor) -> torch.Tensor:
+        d = pred.float().clamp(-1.0, 1.0) * self.horizon
+        return (self.cfg.K - d.abs()).clamp_min(0.0)
+
+
+#: completion config class -> head class (materialize.py fails loudly on anything else).
+COMPLETION_HEADS: dict[type, type[nn.Module]] = {
+    BPTCompletionConfig: BPTHead,
+    BinaryCompletionConfig: BinaryHead,
+    HazardCompletionConfig: HazardHead,
+    ProgressCompletionConfig: ProgressHead,
+    SignedDistanceCompletionConfig: SignedDistanceHead,
+}

@@ -1,0 +1,63 @@
+"""Data configs: how shards are built from recordings, and how the training loader reads them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from prismatic_cab.conf.validation import require
+
+
+@dataclass
+class CropConfig:
+    pre_event: int = 200                 # decision steps start up to this many steps before t*
+    bpt_window: int = 20                 # K: the post-event range is K + post_buffer steps
+    post_buffer: int = 10
+    context_frames: int = 4              # F: frames stored before the first decision step
+    chunk_len: int = 6                   # C: actions stored after the last decision step
+
+    def __post_init__(self) -> None:
+        for name in ("pre_event", "bpt_window", "post_buffer", "context_frames", "chunk_len"):
+            value = getattr(self, name)
+            require(isinstance(value, int) and value >= 0, f"crop.{name}", "an integer >= 0", value)
+        require(self.context_frames >= 1 and self.chunk_len >= 1, "crop.context_frames/chunk_len", ">= 1",
+                (self.context_frames, self.chunk_len))
+
+
+@dataclass
+class BuildShardsConfig:
+    input: str = ""                      # folder of recordings (<name>.mp4 + <name>.jsonl, any depth)
+    output: str = ""                     # shard folder (tar shards, per-shard indexes, manifest.json)
+    tasks: list[str] = field(default_factory=list)  # task ids; empty = every registered task
+    workers: int = 1                     # parallel processes
+    strict: bool = False                 # fail on the first bad recording instead of skipping it
+    recordings_per_shard: int = 8
+    frame_size: int = 224                # stored frame size (the model's input)
+    jpeg_quality: int = 90
+    dev_fraction: float = 0.1            # split of recordings (deterministic, by name)
+    test_fraction: float = 0.1
+    split_seed: int = 0
+    stitch_sessions: bool = False        # one episode per VPT session (event baselines from its start)
+    crop: CropConfig = field(default_factory=CropConfig)
+
+    def __post_init__(self) -> None:
+        require(bool(self.input), "input", "a folder of recordings", self.input)
+        require(bool(self.output), "output", "an output folder", self.output)
+        require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
+        require(self.recordings_per_shard >= 1, "recordings_per_shard", "an integer >= 1", self.recordings_per_shard)
+        require(1 <= self.jpeg_quality <= 100, "jpeg_quality", "1..100", self.jpeg_quality)
+        require(0 <= self.dev_fraction and 0 <= self.test_fraction and self.dev_fraction + self.test_fraction < 1,
+                "dev_fraction/test_fraction", "non-negative fractions summing below 1",
+                (self.dev_fraction, self.test_fraction))
+
+
+@dataclass
+class DataConfig:
+    root: str = ""                       # a build_shards output folder
+    split: str = "train"                 # train | dev | test
+    drop_null_actions: bool = True       # skip decision steps whose action is null (VPT); times never shift
+    num_workers: int = 2                 # DataLoader worker processes per rank
+    prefetch_factor: int = 2
+
+    def __post_init__(self) -> None:
+        require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)
+        require(self.num_workers >= 0, "data.num_workers", "an integer >= 0", self.num_workers)

@@ -1,0 +1,109 @@
+"""Map-style dataset over (segment, decision step) examples stored in ``build_shards`` output.
+
+An example is the F frames ending at t (earlier frames padded with the segment's first frame),
+one instruction paraphrase (chosen from (seed, segment, t)), and the C-step chunk targets
+t..t+C-1: button/mouse ids, BPT labels, the signed distance d = t - t* for the baselines, and a
+step mask for steps past the segment. Reads use the shard indexes' byte ranges (two seeks, no
+tar scan); a corrupt sample raises ``ShardError`` naming the shard and the key.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from prismatic_cab.completion.bpt import BPTVocab
+from prismatic_cab.data.shards.format import decode_jpeg, load_npy
+from prismatic_cab.data.tasks import get_task
+from prismatic_cab.models.text import TextTokenizer
+
+
+class ShardError(RuntimeError):
+    pass
+
+
+def load_manifest(root: str | Path) -> dict:
+    path = Path(root) / "manifest.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no manifest.json in {root} (run vla_scripts/build_shards.py first)")
+    return json.loads(path.read_text())
+
+
+class CropDataset(torch.utils.data.Dataset):
+    def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
+                 bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
+                 drop_null_actions: bool = True) -> None:
+        self.root = Path(root)
+        manifest = load_manifest(root)
+        if manifest["build"]["frame_size"] != frame_size:
+            raise ValueError(f"{self.root / 'manifest.json'}: frames are {manifest['build']['frame_size']}px, "
+                             f"the model expects {frame_size}px")
+        self.tokenizer, self.num_frames, self.chunk_len = tokenizer, num_frames, chunk_len
+        self.vocab, self.max_text_len, self.seed = BPTVocab(bpt_window), max_text_len, seed
+        self.segments: list[dict] = []
+        for shard in manifest["shards"]:
+            index = json.loads((self.root / shard["index"]).read_text())
+            for sample in index["samples"]:
+                if sample["meta"]["split"] == split:
+                    self.segments.append({"shard": shard["name"], **sample})
+        rows = []
+        for s, seg in enumerate(self.segments):
+            m = seg["meta"]
+            ts = np.arange(m["decision_lo"], m["decision_hi"] + 1)
+            if drop_null_actions and m["null_decisions"]:
+                ts = ts[~np.isin(ts, m["null_decisions"])]
+            rows.append(np.stack([np.full_like(ts, s), ts], 1))
+        self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
+        self._files: dict[str, object] = {}
+        self._pid = os.getpid()
+
+    def __len__(self) -> int:
+        return len(self.examples)
+
+    def _read(self, seg: dict, member: str, lo: int = 0, hi: int | None = None) -> bytes:
+        if os.getpid() != self._pid:  # a forked worker must not share file offsets with its parent
+            self._files, self._pid = {}, os.getpid()
+        handle = self._files.get(seg["shard"])
+        if handle is None:
+            handle = self._files[seg["shard"]] = open(self.root / seg["shard"], "rb")
+        offset, size = seg["members"][member]
+        hi = size if hi is None else hi
+        handle.seek(offset + lo)
+        data = handle.read(hi - lo)
+        if len(data) != hi - lo:
+            raise ShardError(f"{self.root / seg['shard']}: sample {seg['key']}: {member} is truncated")
+        return data
+
+    def __getitem__(self, index: int) -> dict:
+        s, t = (int(x) for x in self.examples[index])
+        seg = self.segments[s]
+        meta = seg["meta"]
+        try:
+            offsets = meta["frame_offsets"]
+            lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
+            frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],
+                                                      offsets[i - meta["start"] + 1])) for i in lines])
+            table = load_npy(self._read(seg, "actions.npy"))
+        except ShardError:
+            raise
+        except Exception as err:  # PIL / numpy decoding errors
+            raise ShardError(f"{self.root / seg['shard']}: sample {seg['key']}: corrupt data ({err})") from err
+        steps = t + np.arange(self.chunk_len)
+        valid = steps < meta["stop"]
+        rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
+        offsets_d = steps - meta["t_star"]
+        task = get_task(meta["task"])
+        choice = np.random.default_rng([self.seed, s, t]).integers(len(task.instructions))
+        return {
+            "frames": frames,
+            "text_ids": self.tokenizer.encode_instruction(task.instructions[choice], self.max_text_len),
+            "button_ids": np.where(valid, table[rows, 0], 0),
+            "mouse_ids": np.where(valid, table[rows, 1], 0),
+            "bpt_ids": self.vocab.labels(offsets_d),
+            "event_offset": offsets_d,
+            "step_mask": valid,
+        }

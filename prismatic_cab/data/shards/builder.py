@@ -1,0 +1,199 @@
+"""``build_shards``: recordings -> events -> crop segments -> tar shards + manifest, resumably and in parallel.
+
+Pass 1 scans every recording's jsonl (validation, counters) in parallel; events are resolved
+once over all of them (so sessions can be stitched); pass 2 decodes video and writes shards in
+parallel, one shard per group of recordings. A shard counts as finished only when its tar and its
+index both carry final names, so a rerun keeps finished shards and redoes the rest; the manifest
+is rewritten from the shard indexes at the end. Bad recordings are skipped with a reason naming
+the file (``--strict`` fails fast instead).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import sys
+from collections import Counter
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from prismatic_cab.actions.tokenizer import ActionTokenizer
+from prismatic_cab.conf.data import BuildShardsConfig
+from prismatic_cab.data.crops import event_crop
+from prismatic_cab.data.events import Event, resolve_events
+from prismatic_cab.data.shards.format import ShardWriter, encode_jpegs
+from prismatic_cab.data.shards.scan import find_recordings, recording_paths, scan_recording
+from prismatic_cab.data.tasks import get_task, resolve_tasks
+from prismatic_cab.data.vpt import RecordingError, decode_frames, jsonl_to_actions, read_jsonl
+from prismatic_cab.util.io import atomic_write_json
+
+MANIFEST_VERSION = 1
+
+
+def split_of(recording: str, cfg: BuildShardsConfig) -> str:
+    """Deterministic dev/test/train assignment by recording name (disjoint by construction)."""
+    digest = hashlib.blake2b(f"{cfg.split_seed}:{recording}".encode(), digest_size=8).digest()
+    u = int.from_bytes(digest, "big") / 2**64
+    return "dev" if u < cfg.dev_fraction else "test" if u < cfg.dev_fraction + cfg.test_fraction else "train"
+
+
+def build_settings(cfg: BuildShardsConfig) -> dict:
+    """Everything that changes shard content; a rerun into the same output must match it."""
+    keep = ("tasks", "frame_size", "jpeg_quality", "dev_fraction", "test_fraction", "split_seed", "stitch_sessions",
+            "recordings_per_shard")
+    return {"version": MANIFEST_VERSION, **{k: getattr(cfg, k) for k in keep}, "crop": asdict(cfg.crop),
+            "tasks": sorted(t.task_id for t in resolve_tasks(cfg.tasks))}
+
+
+def _scan_job(args):
+    root, recording, task_ids, strict = args
+    try:
+        return scan_recording(Path(root), recording, [get_task(t) for t in task_ids]), None
+    except RecordingError as err:
+        if strict:
+            raise
+        return None, {"recording": recording, "reason": str(err)}
+
+
+def _write_job(args):
+    root, out, shard_name, jobs, cfg_dict, strict = args
+    cfg = _config_from_dict(cfg_dict)
+    writer = ShardWriter(Path(out) / shard_name)
+    skipped, tokenizer = [], ActionTokenizer()
+    try:
+        for recording, split, events in jobs:
+            try:
+                samples = _recording_samples(Path(root), recording, split, [Event(**e) for e in events], cfg, tokenizer)
+                for sample in samples:  # only once the whole recording decoded cleanly
+                    writer.add(*sample)
+            except RecordingError as err:
+                if strict:
+                    raise
+                skipped.append({"recording": recording, "reason": str(err)})
+        writer.close({"skipped": skipped})
+    except BaseException:
+        writer.abort()
+        raise
+    return shard_name
+
+
+def _recording_samples(root: Path, recording: str, split: str, events: list[Event], cfg: BuildShardsConfig,
+                       tokenizer: ActionTokenizer) -> list[tuple[str, dict, bytes, np.ndarray]]:
+    jsonl_path, mp4_path = recording_paths(root, recording)
+    lines = read_jsonl(jsonl_path)
+    actions = jsonl_to_actions(lines, jsonl_path)
+    buttons, mice = tokenizer.encode_batch(actions.keys, actions.camera)
+    crops = [(e, event_crop(e.t_star, len(lines), cfg.crop)) for e in events]
+    crops = [(e, c) for e, c in crops if c is not None]
+    if not crops:
+        return []
+    samples = []
+    frames = decode_frames(mp4_path, cfg.frame_size, limit=max(c.stop for _, c in crops),
+                           gui_open=actions.gui_open, cursor_xy=actions.cursor_xy)
+    for event, crop in crops:
+        if len(frames) < crop.stop:
+            raise RecordingError(mp4_path, f"video ended at frame {len(frames)}, segment needs {crop.stop}")
+        blob, offsets = encode_jpegs(frames[crop.start:crop.stop], cfg.jpeg_quality)
+        table = np.stack([buttons[crop.start:crop.stop], mice[crop.start:crop.stop],
+                          actions.is_null[crop.start:crop.stop].astype(np.int64)], 1)
+        key = hashlib.blake2b(f"{recording}|{event.task}|{event.t_star}".encode(), digest_size=10).hexdigest()
+        meta = {"recording": recording, "task": event.task, "group": get_task(event.task).group,
+                "t_star": event.t_star, "start": crop.start, "stop": crop.stop, "decision_lo": crop.decision_lo,
+                "decision_hi": crop.decision_hi, "split": split, "frame_offsets": offsets,
+                "null_decisions": [int(t) for t in range(crop.decision_lo, crop.decision_hi + 1) if actions.is_null[t]]}
+        samples.append((key, meta, blob, table))
+    return samples
+
+
+def _config_from_dict(d: dict) -> BuildShardsConfig:
+    from prismatic_cab.conf.data import CropConfig
+
+    return BuildShardsConfig(**{**d, "crop": CropConfig(**d["crop"])})
+
+
+def _pool(workers: int):
+    return mp.get_context("spawn").Pool(workers) if workers > 1 else None
+
+
+def _imap(pool, fn, jobs):
+    return pool.imap(fn, jobs) if pool is not None else map(fn, jobs)
+
+
+def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
+    """Build (or resume building) ``cfg.output``; returns the manifest."""
+    root, out = Path(cfg.input), Path(cfg.output)
+    progress = sys.stderr.isatty() if progress is None else progress
+    tasks = resolve_tasks(cfg.tasks)
+    out.mkdir(parents=True, exist_ok=True)
+    settings, settings_path = build_settings(cfg), out / "build.json"
+    if settings_path.exists():
+        previous = json.loads(settings_path.read_text())
+        if previous != settings:
+            raise ValueError(f"{settings_path}: output was built with other settings {previous}; "
+                             f"use a new --output (this run: {settings})")
+    else:
+        atomic_write_json(settings_path, settings)
+
+    recordings = find_recordings(root)
+    pool = _pool(cfg.workers)
+    try:
+        jobs = [(str(root), r, [t.task_id for t in tasks], cfg.strict) for r in recordings]
+        scans, skipped = [], []
+        for scan, skip in tqdm(_imap(pool, _scan_job, jobs), total=len(jobs), desc="scan", disable=not progress):
+            (scans.append(scan) if scan is not None else skipped.append(skip))
+        events = resolve_events({s.recording: s.tracks for s in scans}, stitch=cfg.stitch_sessions)
+        by_recording: dict[str, list[dict]] = {}
+        for e in events:
+            by_recording.setdefault(e.recording, []).append(asdict(e))
+        splits = {s.recording: split_of(s.recording, cfg) for s in scans}
+        with_events = sorted(by_recording)
+        groups = [with_events[i:i + cfg.recordings_per_shard] for i in range(0, len(with_events),
+                                                                              cfg.recordings_per_shard)]
+        cfg_dict = {**asdict(cfg), "crop": asdict(cfg.crop)}
+        pending = []
+        for i, group in enumerate(groups):
+            name = f"shard-{i:06d}.tar"
+            if not ((out / name).exists() and (out / name).with_suffix(".index.json").exists()):
+                pending.append((str(root), str(out), name, [(r, splits[r], by_recording[r]) for r in group],
+                                cfg_dict, cfg.strict))
+        for _ in tqdm(_imap(pool, _write_job, pending), total=len(pending), desc="shards", disable=not progress):
+            pass
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    manifest = _manifest(out, [f"shard-{i:06d}.tar" for i in range(len(groups))], skipped, splits, settings)
+    atomic_write_json(out / "manifest.json", manifest)
+    return manifest
+
+
+def _manifest(out: Path, shard_names: list[str], skipped: list[dict], splits: dict[str, str], settings: dict) -> dict:
+    events, shards, per_task, per_group, per_split = [], [], Counter(), Counter(), Counter()
+    skipped = list(skipped)
+    for name in shard_names:
+        index = json.loads((out / name).with_suffix(".index.json").read_text())
+        skipped += index["skipped"]
+        shards.append({"name": name, "index": Path(name).with_suffix(".index.json").name,
+                       "segments": len(index["samples"])})
+        for sample in index["samples"]:
+            m = sample["meta"]
+            events.append({"recording": m["recording"], "task": m["task"], "t_star": m["t_star"]})
+            per_task[m["task"]] += 1
+            per_group[m["group"]] += 1
+            per_split[m["split"]] += 1
+    bad = {s["recording"] for s in skipped}
+    return {
+        "version": MANIFEST_VERSION,
+        "build": settings,
+        "events": sorted(events, key=lambda e: (e["recording"], e["task"])),
+        "skipped": sorted(skipped, key=lambda s: s["recording"]),
+        "splits": {r: s for r, s in sorted(splits.items()) if r not in bad},
+        "counts": {"events_per_task": dict(sorted(per_task.items())), "events_per_group": dict(sorted(per_group.items())),
+                   "segments_per_split": dict(sorted(per_split.items())), "recordings": len(splits) - len(bad & set(splits)),
+                   "skipped": len(skipped)},
+        "shards": shards,
+    }

@@ -1,0 +1,85 @@
+"""Small synthetic recordings in the exact VPT format, with known events and the format's quirks.
+
+For tests and as a stand-in demo source until the embedded testbed records real episodes. Frames
+are cheap procedural images (a horizon and a block that move with the camera, a grey panel while
+a GUI is open); actions are random but human-ish; counters are cumulative, may start non-zero
+and increase at known lines. Optional quirks: attack stuck from line 0, a scroll-wheel hotbar
+change, and one trailing extra video frame (n_mp4 = n_json + 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
+from prismatic_cab.data.vpt.keys import FRAME_SIZE
+from prismatic_cab.data.vpt.writer import ActionLogger, RecordingWriter
+
+
+@dataclass
+class SyntheticSpec:
+    name: str
+    num_lines: int = 120
+    increments: dict[str, list[int]] = field(default_factory=dict)   # stat key -> lines where it increases
+    start_values: dict[str, int] = field(default_factory=dict)       # stat key -> counter on line 0
+    gui_lines: tuple[int, int] | None = None                         # [lo, hi) with the inventory open
+    attack_stuck: bool = False
+    scroll_hotbar_at: int | None = None                              # hotbar changes without a key press
+    extra_frame: bool = False
+    null_every: int = 5                                              # every k-th line is a null action
+    seed: int = 0
+
+
+def _frame(yaw: float, pitch: float, gui: bool, t: int) -> np.ndarray:
+    w, h = FRAME_SIZE
+    img = np.empty((h, w, 3), dtype=np.uint8)
+    horizon = int(np.clip(h / 2 + pitch * 4, 0, h))
+    img[:horizon] = (120, 170, 235)
+    img[horizon:] = (70, 140, 60)
+    x = int((w / 2 - yaw * 6) % w)
+    img[max(horizon - 60, 0):horizon, max(x - 30, 0):x + 30] = (110, 80, 50)
+    img[h - 24:, :, :] = (t * 3) % 256  # a HUD strip that changes every frame
+    if gui:
+        img[60:300, 160:480] = (198, 198, 198)
+    return img
+
+
+def write_synthetic_recording(out_dir: str | Path, spec: SyntheticSpec) -> tuple[Path, Path]:
+    rng = np.random.default_rng(spec.seed)
+    writer = RecordingWriter(out_dir, spec.name)
+    logger = ActionLogger()
+    counters = dict(spec.start_values)
+    for k in spec.increments:
+        counters.setdefault(k, 0)
+    yaw = pitch = 0.0
+    frame = None
+    for t in range(spec.num_lines):
+        gui = spec.gui_lines is not None and spec.gui_lines[0] <= t < spec.gui_lines[1]
+        action = {k: 0 for k in ENV_BUTTON_KEYS}
+        camera = (0.0, 0.0)
+        if spec.null_every and t % spec.null_every != spec.null_every - 1:
+            for key in ("forward", "attack", "jump", "left"):
+                action[key] = int(rng.random() < 0.3)
+            camera = (round(float(rng.normal(0, 1.5)) / 0.15) * 0.15, round(float(rng.normal(0, 3)) / 0.15) * 0.15)
+        if spec.attack_stuck and t == 0:
+            action["attack"] = 1
+        action["camera"] = camera
+        fields = logger.fields(action, cursor_xy=(400.0 + t, 300.0))
+        if spec.scroll_hotbar_at == t:
+            fields["hotbar"] = logger.hotbar = (logger.hotbar + 1) % 9
+            fields["mouse"]["dwheel"] = -1.0
+        frame = _frame(yaw, pitch, gui, t)
+        writer.add_frame(frame)
+        for key, lines in spec.increments.items():
+            counters[key] += lines.count(t)
+        writer.add_line({**fields, "isGuiOpen": gui, "isGuiInventory": gui, "yaw": yaw, "pitch": pitch,
+                         "tick": t, "milli": 50 * t, "serverTick": t, "serverTickDurationMs": 1.0,
+                         "inventory": [], "xpos": 0.0, "ypos": 64.0, "zpos": 0.0,
+                         "stats": {k: v for k, v in counters.items() if v}})
+        yaw, pitch = yaw + camera[1], float(np.clip(pitch + camera[0], -90, 90))
+    if spec.extra_frame and frame is not None:
+        writer.add_frame(frame)
+    return writer.close()

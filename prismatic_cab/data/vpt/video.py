@@ -1,0 +1,44 @@
+"""mp4 decoding with PyAV: frames resized to the model's size, GUI cursor overlaid as VPT does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import av
+import numpy as np
+
+from prismatic_cab.data.vpt.cursor import draw_cursor
+from prismatic_cab.data.vpt.errors import RecordingError
+
+
+def count_frames(path: str | Path) -> int:
+    """Video frames in an mp4 by demuxing packets (no decoding)."""
+    try:
+        with av.open(str(path)) as container:
+            return sum(1 for p in container.demux(video=0) if p.size)
+    except (av.error.FFmpegError, OSError) as err:
+        raise RecordingError(path, f"unreadable video ({err})") from err
+
+
+def decode_frames(path: str | Path, size: int = 224, limit: int | None = None, gui_open: np.ndarray | None = None,
+                  cursor_xy: np.ndarray | None = None) -> np.ndarray:
+    """uint8 (N, size, size, 3) frames; with ``gui_open``/``cursor_xy`` the cursor is drawn on GUI frames."""
+    frames = []
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"
+            source = (stream.codec_context.width, stream.codec_context.height)
+            for frame in container.decode(stream):
+                image = frame.reformat(width=size, height=size, format="rgb24").to_ndarray()
+                i = len(frames)
+                if gui_open is not None and i < len(gui_open) and gui_open[i]:
+                    draw_cursor(image, cursor_xy[i, 0], cursor_xy[i, 1], source)
+                frames.append(image)
+                if limit is not None and len(frames) >= limit:
+                    break
+    except (av.error.FFmpegError, OSError) as err:
+        raise RecordingError(path, f"corrupt video after {len(frames)} frames ({err})") from err
+    if not frames:
+        raise RecordingError(path, "video has no frames")
+    return np.stack(frames)

@@ -13,7 +13,7 @@ from prismatic_cab.conf import (
     ProgressCompletionConfig,
     SignedDistanceCompletionConfig,
 )
-from prismatic_cab.data import synthetic_batch
+from prismatic_cab.data.synthetic import synthetic_batch
 from prismatic_cab.models import PolicyBatch, get_policy
 from prismatic_cab.models.text import ByteTokenizer
 

@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from prismatic_cab.conf import ExperimentConfig, parse_cli
-from prismatic_cab.data import synthetic_batch
+from prismatic_cab.data.synthetic import synthetic_batch
 from prismatic_cab.models import get_policy, get_text_tokenizer
 from prismatic_cab.overwatch import get_overwatch
 from prismatic_cab.util.cli import run_cli

@@ -1,5 +1,4 @@
-"""Data: batches for the policy (synthetic until the VPT pipeline lands)."""
+"""Data: VPT recordings -> first-success events -> crop segments -> shards -> a resumable loader.
 
-from prismatic_cab.data.synthetic import synthetic_batch
-
-__all__ = ["synthetic_batch"]
+Submodules are imported where used, so shard-building worker processes never import torch.
+"""

@@ -29,7 +29,7 @@ class CounterTrack:
     changes: tuple[tuple[int, int], ...]  # (line, new value) wherever the value changes
 
     @classmethod
-    def from_series(cls, series: np.ndarray) -> "CounterTrack":
+    def from_series(cls, series: np.ndarray) -> CounterTrack:
         series = np.asarray(series, dtype=np.int64)
         idx = np.flatnonzero(np.diff(series)) + 1
         return cls(int(series[0]), tuple((int(i), int(series[i])) for i in idx))

@@ -15,14 +15,18 @@ from prismatic_cab.data.sampler import GlobalBatchSchedule, accumulation_steps
 
 
 class _MicroBatchSampler:
-    def __init__(self, loader: "ShardLoader", start_step: int) -> None:
-        self.loader, self.start_step = loader, start_step
+    """Endless index lists for (step, micro) from ``start_step`` on; holds no reference to the loader."""
+
+    def __init__(self, schedule: GlobalBatchSchedule, accumulation: int, rank: int, world_size: int,
+                 per_device: int, start_step: int) -> None:
+        self.schedule, self.accumulation, self.start_step = schedule, accumulation, start_step
+        self.rank, self.world_size, self.per_device = rank, world_size, per_device
 
     def __iter__(self):
-        step, ld = self.start_step, self.loader
+        step = self.start_step
         while True:
-            for micro in range(ld.accumulation):
-                yield ld.schedule.rank_batch(step, micro, ld.rank, ld.world_size, ld.per_device_batch_size).tolist()
+            for micro in range(self.accumulation):
+                yield self.schedule.rank_batch(step, micro, self.rank, self.world_size, self.per_device).tolist()
             step += 1
 
 
@@ -41,8 +45,10 @@ class ShardLoader:
 
     def _start(self) -> Iterator:
         kwargs = {"prefetch_factor": self.prefetch_factor, "persistent_workers": False} if self.num_workers else {}
-        return iter(torch.utils.data.DataLoader(self.dataset, batch_sampler=_MicroBatchSampler(self, self.next_step),
-                                                collate_fn=self.collate, num_workers=self.num_workers, **kwargs))
+        sampler = _MicroBatchSampler(self.schedule, self.accumulation, self.rank, self.world_size,
+                                     self.per_device_batch_size, self.next_step)
+        return iter(torch.utils.data.DataLoader(self.dataset, batch_sampler=sampler, collate_fn=self.collate,
+                                                num_workers=self.num_workers, **kwargs))
 
     def next_microbatch(self):
         """(step, micro, batch) of the next micro-batch this rank must process."""
@@ -69,7 +75,18 @@ class ShardLoader:
                     "num_examples": self.schedule.num_examples}[key]
             if int(state[key]) != mine:
                 raise ValueError(f"loader state has {key}={state[key]}, this run has {key}={mine}")
-        self.next_step, self._consumed_micro, self._iterator = int(state["next_step"]), 0, None
+        self.close()
+        self.next_step, self._consumed_micro = int(state["next_step"]), 0
 
     def close(self) -> None:
-        self._iterator = None
+        """Stop worker processes now (not whenever the garbage collector gets to them)."""
+        iterator, self._iterator = self._iterator, None
+        shutdown = getattr(iterator, "_shutdown_workers", None)
+        if shutdown is not None:
+            shutdown()
+
+    def __enter__(self) -> ShardLoader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

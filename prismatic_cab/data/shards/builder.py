@@ -192,8 +192,10 @@ def _manifest(out: Path, shard_names: list[str], skipped: list[dict], splits: di
         "events": sorted(events, key=lambda e: (e["recording"], e["task"])),
         "skipped": sorted(skipped, key=lambda s: s["recording"]),
         "splits": {r: s for r, s in sorted(splits.items()) if r not in bad},
-        "counts": {"events_per_task": dict(sorted(per_task.items())), "events_per_group": dict(sorted(per_group.items())),
-                   "segments_per_split": dict(sorted(per_split.items())), "recordings": len(splits) - len(bad & set(splits)),
+        "counts": {"events_per_task": dict(sorted(per_task.items())),
+                   "events_per_group": dict(sorted(per_group.items())),
+                   "segments_per_split": dict(sorted(per_split.items())),
+                   "recordings": len(splits) - len(bad & set(splits)),
                    "skipped": len(skipped)},
         "shards": shards,
     }

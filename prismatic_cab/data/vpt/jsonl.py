@@ -89,6 +89,8 @@ def jsonl_to_actions(lines: list[dict], path: str | Path = "<jsonl>") -> Recordi
                 if b in MOUSE_BUTTON_TO_ENV:
                     keys[i, _COL[MOUSE_BUTTON_TO_ENV[b]]] = 1
             hotbar = int(step["hotbar"])
+            if not 0 <= hotbar <= 8:
+                raise RecordingError(path, f"hotbar must be 0..8, got {hotbar}", line=i)
             if hotbar != last_hotbar:  # number key or scroll wheel: select the slot the game shows
                 keys[i, _COL[f"hotbar.{hotbar + 1}"]] = 1
             last_hotbar = hotbar
@@ -96,10 +98,10 @@ def jsonl_to_actions(lines: list[dict], path: str | Path = "<jsonl>") -> Recordi
                          float(mouse.get("dx", 0.0)) * CAMERA_DEGREES_PER_COUNT)
             gui[i] = bool(step["isGuiOpen"])
             cursor[i] = (float(mouse.get("x", 0.0)), float(mouse.get("y", 0.0)))
+        except RecordingError:
+            raise
         except (TypeError, ValueError, KeyError, AttributeError) as err:
             raise RecordingError(path, f"bad action fields ({err!r})", line=i) from err
-        if not 0 <= hotbar <= 8:
-            raise RecordingError(path, f"hotbar must be 0..8, got {hotbar}", line=i)
     is_null = (keys.sum(1) == 0) & np.all(camera == 0.0, axis=1)
     return RecordingActions(keys, camera, is_null, gui, cursor)
 

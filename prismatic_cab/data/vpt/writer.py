@@ -69,7 +69,8 @@ class RecordingWriter:
 
     def add_frame(self, frame: np.ndarray) -> None:
         if frame.shape != (FRAME_SIZE[1], FRAME_SIZE[0], 3) or frame.dtype != np.uint8:
-            raise ValueError(f"frames must be uint8 {(FRAME_SIZE[1], FRAME_SIZE[0], 3)}, got {frame.dtype} {frame.shape}")
+            expected = (FRAME_SIZE[1], FRAME_SIZE[0], 3)
+            raise ValueError(f"frames must be uint8 {expected}, got {frame.dtype} {frame.shape}")
         for packet in self._stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")):
             self._container.mux(packet)
         self.num_frames += 1

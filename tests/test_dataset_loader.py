@@ -1,0 +1,196 @@
+"""CropDataset labels and padding, corrupt samples, and the loader's world-size invariance and exact resume."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from prismatic_cab.completion import BPTVocab
+from prismatic_cab.conf.data import BuildShardsConfig, CropConfig
+from prismatic_cab.data.collate import Collator
+from prismatic_cab.data.dataset import CropDataset, ShardError
+from prismatic_cab.data.loader import ShardLoader
+from prismatic_cab.data.sampler import GlobalBatchSchedule, accumulation_steps
+from prismatic_cab.data.shards.builder import build_shards
+from prismatic_cab.data.vpt.synthetic import SyntheticSpec, write_synthetic_recording
+from prismatic_cab.models.text import ByteTokenizer
+
+LOG = "minecraft.mine_block:minecraft.oak_log"
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    root = tmp_path_factory.mktemp("rec")
+    for i in range(5):
+        write_synthetic_recording(root, SyntheticSpec(f"r{i}", num_lines=60 + i, seed=i, null_every=4,
+                                                      increments={LOG: [8 + 2 * i, 40]}, start_values={LOG: 1}))
+    # an event close to the end of its recording: chunks run past the stored segment
+    write_synthetic_recording(root, SyntheticSpec("r_end", num_lines=40, null_every=4, increments={LOG: [30]}))
+    out = tmp_path_factory.mktemp("shards")
+    build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0,
+                                   test_fraction=0, recordings_per_shard=2,
+                                   crop=CropConfig(pre_event=10, bpt_window=20, post_buffer=5)), progress=False)
+    return out
+
+
+def dataset(root, **kw):
+    args = dict(split="train", tokenizer=ByteTokenizer(), num_frames=4, chunk_len=6, bpt_window=20, max_text_len=48,
+                frame_size=224, seed=0)
+    args.update(kw)
+    return CropDataset(root, **args)
+
+
+def test_examples_cover_the_crop_and_drop_null_steps_without_shifting_time(shards):
+    with_null, without = dataset(shards, drop_null_actions=False), dataset(shards)
+    seg = with_null.segments[0]["meta"]
+    assert len(with_null) == sum(s["meta"]["decision_hi"] - s["meta"]["decision_lo"] + 1 for s in with_null.segments)
+    dropped = sum(len(s["meta"]["null_decisions"]) for s in without.segments)
+    assert dropped > 0 and len(without) == len(with_null) - dropped
+    nulls = set(seg["null_decisions"])
+    kept = {int(t) for s, t in without.examples if s == 0}
+    assert kept.isdisjoint(nulls) and kept | nulls == set(range(seg["decision_lo"], seg["decision_hi"] + 1))
+    # same decision step -> same targets whether or not nulls are dropped
+    i = next(k for k, (s, t) in enumerate(without.examples) if s == 0)
+    j = next(k for k, (s, t) in enumerate(with_null.examples) if s == 0 and t == without.examples[i][1])
+    assert np.array_equal(without[i]["event_offset"], with_null[j]["event_offset"])
+
+
+def test_labels_around_the_event(shards):
+    ds = dataset(shards, drop_null_actions=False)
+    vocab = BPTVocab(20)
+    for k, (s, t) in enumerate(ds.examples):
+        meta = ds.segments[s]["meta"]
+        if t != meta["t_star"] - 2:
+            continue
+        ex = ds[k]
+        assert ex["event_offset"].tolist() == [-2, -1, 0, 1, 2, 3]
+        assert [vocab.name(y) for y in ex["bpt_ids"]] == ["Before[1]", "Hit", "Hit", "Hit", "After[1]", "After[1]"]
+        return
+    pytest.fail("no example two steps before t*")
+
+
+def test_frames_are_padded_at_a_segment_start_and_steps_masked_past_its_end(shards):
+    ds = dataset(shards, drop_null_actions=False)
+    first = next(k for k, (s, t) in enumerate(ds.examples) if t == ds.segments[s]["meta"]["start"])
+    ex = ds[first]
+    assert all(np.array_equal(ex["frames"][0], ex["frames"][i]) for i in range(1, 4))
+    last = next(k for k, (s, t) in enumerate(ds.examples)
+                if t == ds.segments[s]["meta"]["stop"] - 2)
+    assert ds[last]["step_mask"].tolist() == [True, True, False, False, False, False]
+
+
+def test_paraphrase_is_a_function_of_the_seed(shards):
+    a, b, c = dataset(shards, seed=1), dataset(shards, seed=1), dataset(shards, seed=2)
+    texts = lambda ds: [tuple(ds[k]["text_ids"]) for k in range(0, len(ds), 7)]  # noqa: E731
+    assert texts(a) == texts(b) and texts(a) != texts(c)
+
+
+def test_corrupt_sample_names_shard_and_key(shards, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(shards, copy)
+    ds = dataset(copy)
+    seg = ds.segments[0]
+    offset, size = seg["members"]["frames.jpgs"]
+    with open(copy / seg["shard"], "r+b") as f:
+        f.seek(offset)
+        f.write(b"\0" * size)
+    with pytest.raises(ShardError, match=rf"{seg['shard']}: sample {seg['key']}"):
+        ds[0]
+    shutil.rmtree(copy)
+    shutil.copytree(shards, copy)
+    index = copy / seg["shard"].replace(".tar", ".index.json")
+    data = json.loads(index.read_text())
+    data["samples"][0]["members"]["actions.npy"][1] += 10**6  # points past the end of the tar
+    index.write_text(json.dumps(data))
+    with pytest.raises(ShardError, match="truncated"):
+        dataset(copy)[0]
+
+
+def test_batch_geometry_is_validated():
+    assert accumulation_steps(8, 2, 2) == 2
+    with pytest.raises(ValueError, match="not a multiple"):
+        accumulation_steps(6, 4, 1)
+    with pytest.raises(ValueError, match=">= 1"):
+        accumulation_steps(8, 0, 1)
+
+
+def as_tuple(batch):
+    return {f.name: getattr(batch, f.name) for f in fields(batch)}
+
+
+def global_batches(ds, world, per_device, steps, start=0, state=None, workers=0):
+    """Per step, the concatenation over micro-steps and ranks of what each rank reads."""
+    loaders = [ShardLoader(ds, Collator(0), 4, per_device, seed=3, rank=r, world_size=world, num_workers=workers)
+               for r in range(world)]
+    if state is not None:
+        for ld in loaders:
+            ld.load_state_dict(state)
+    out = []
+    for _ in range(steps):
+        parts = {}
+        for ld in loaders:
+            for _ in range(ld.accumulation):
+                step, micro, batch = ld.next_microbatch()
+                parts[(micro, ld.rank)] = batch
+        keys = sorted(parts)
+        out.append(torch.cat([parts[k].frames for k in keys]).flatten(1).float().sum(1).tolist() +
+                   torch.cat([parts[k].event_offset for k in keys]).flatten().tolist())
+    for ld in loaders:
+        ld.close()
+    return out, loaders[0]
+
+
+def test_global_batches_do_not_depend_on_world_size_or_accumulation(shards):
+    ds = dataset(shards)
+    one, _ = global_batches(ds, world=1, per_device=4, steps=5)
+    two, _ = global_batches(ds, world=2, per_device=1, steps=5)
+    acc, _ = global_batches(ds, world=1, per_device=2, steps=5)
+    assert one == two == acc
+    sched = GlobalBatchSchedule(len(ds), 4, 3)
+    covered = np.concatenate([sched.global_batch(k) for k in range(len(ds) // 4)])
+    assert len(set(covered.tolist())) == len(covered)  # one epoch visits each example at most once
+
+
+def test_exact_mid_epoch_resume_also_onto_another_world_size_and_with_workers(shards):
+    ds = dataset(shards)
+    full, _ = global_batches(ds, world=1, per_device=4, steps=8)
+    _, first = global_batches(ds, world=1, per_device=4, steps=3)
+    state = first.state_dict()
+    assert state["next_step"] == 3
+    same, _ = global_batches(ds, world=1, per_device=4, steps=5, state=state)
+    other, _ = global_batches(ds, world=2, per_device=2, steps=5, state=state, workers=2)
+    assert same == full[3:] and other == full[3:]
+
+
+def test_loader_state_is_refused_mid_step_and_for_another_schedule(shards):
+    ds = dataset(shards)
+    ld = ShardLoader(ds, Collator(0), 4, 2, seed=3)
+    ld.next_microbatch()
+    with pytest.raises(RuntimeError, match="between optimizer steps"):
+        ld.state_dict()
+    ld.next_microbatch()
+    state = ld.state_dict()
+    with pytest.raises(ValueError, match="global_batch_size"):
+        ShardLoader(ds, Collator(0), 8, 2, seed=3).load_state_dict(state)
+    assert ld.last_wait_s >= 0
+
+
+def test_collated_batch_feeds_the_policy(shards):
+    from conftest import tiny_config
+
+    from prismatic_cab.models import get_policy
+
+    ds = dataset(shards)
+    batch = Collator(0)([ds[0], ds[5]])
+    assert batch.frames.dtype == torch.uint8 and batch.text_ids.dtype == torch.long
+    policy = get_policy(tiny_config())
+    parts = policy.loss(policy(batch), batch)
+    assert torch.isfinite(parts.mean())
+    assert Path(ds.root).exists()

@@ -44,3 +44,13 @@ def sequence_counts(policy: CaBPolicy) -> dict[str, int]:
         "suffix_tokens_inference": infer_suffix,
         "total_tokens_max": image + policy.cfg.max_text_len + train_suffix,
     }
+
+
+def flops_per_token(policy: CaBPolicy) -> float:
+    """Training FLOPs per sequence token: 6N for trained decoder/projector weights (forward + both backward
+    matmuls), 2N for the frozen vision tower's forward, spread over the sequence's tokens (approximate)."""
+    groups = policy.module_groups()
+    n = lambda name: sum(p.numel() for p in groups[name].parameters())  # noqa: E731
+    trained = n("decoder_layers") + n("projector")
+    vision = n("vision_tower")
+    return 6.0 * trained + 2.0 * vision

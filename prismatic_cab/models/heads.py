@@ -55,6 +55,9 @@ class BPTHead(nn.Module):
     def forward(self, hidden: torch.Tensor) -> torch.Tensor:
         return self.proj(hidden)
 
+    def target_weights(self, event_offset: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+        return step_mask.float()
+
     def loss(self, logits: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
              step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
         total, count = masked_cross_entropy(logits, bpt_ids, step_mask, self.label_smoothing)
@@ -82,22 +85,29 @@ class _ScalarHead(nn.Module):
     def horizon(self) -> int:
         return getattr(self.cfg, "horizon", 1)
 
+    def target_weights(self, event_offset: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+        """Which steps this head is supervised on (its loss's denominator)."""
+        return self._weights(baseline_targets(event_offset, self.horizon)) * step_mask.float()
+
     def loss(self, pred: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
              step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
-        per_step, weight = self._per_step_loss(pred.float(), event_offset)
-        weight = weight * step_mask.float()
+        targets = baseline_targets(event_offset, self.horizon)
+        weight = self._weights(targets) * step_mask.float()
+        per_step = self._per_step_loss(pred.float(), targets)
         return {"completion": ((per_step * weight).sum(), weight.sum())}, {}
 
-    def _per_step_loss(self, pred, event_offset):  # pragma: no cover - abstract
+    def _weights(self, t):
+        return torch.ones_like(t.done)
+
+    def _per_step_loss(self, pred, t):  # pragma: no cover - abstract
         raise NotImplementedError
 
 
 class BinaryHead(_ScalarHead):
     """Done logit (done once t >= t*): BCE; score = P(done)."""
 
-    def _per_step_loss(self, pred, event_offset):
-        t = baseline_targets(event_offset, self.horizon)
-        return F.binary_cross_entropy_with_logits(pred, t.done, reduction="none"), torch.ones_like(pred)
+    def _per_step_loss(self, pred, t):
+        return F.binary_cross_entropy_with_logits(pred, t.done, reduction="none")
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         return pred.float().sigmoid()
@@ -106,9 +116,11 @@ class BinaryHead(_ScalarHead):
 class HazardHead(_ScalarHead):
     """Discrete-time hazard: BCE of 'event now' on at-risk steps (t <= t*); score = hazard."""
 
-    def _per_step_loss(self, pred, event_offset):
-        t = baseline_targets(event_offset, self.horizon)
-        return F.binary_cross_entropy_with_logits(pred, t.hazard_event, reduction="none"), t.hazard_at_risk
+    def _weights(self, t):
+        return t.hazard_at_risk
+
+    def _per_step_loss(self, pred, t):
+        return F.binary_cross_entropy_with_logits(pred, t.hazard_event, reduction="none")
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         return pred.float().sigmoid()
@@ -117,9 +129,11 @@ class HazardHead(_ScalarHead):
 class ProgressHead(_ScalarHead):
     """Time-to-event regression (targets / D), pre-event only (STG); score = max(0, K - tte)."""
 
-    def _per_step_loss(self, pred, event_offset):
-        t = baseline_targets(event_offset, self.horizon)
-        return (pred - t.time_to_event) ** 2, t.time_to_event_mask
+    def _weights(self, t):
+        return t.time_to_event_mask
+
+    def _per_step_loss(self, pred, t):
+        return (pred - t.time_to_event) ** 2
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         tte = pred.float().clamp(0.0, 1.0) * self.horizon
@@ -129,9 +143,8 @@ class ProgressHead(_ScalarHead):
 class SignedDistanceHead(_ScalarHead):
     """Signed distance regression clip(t - t*, -D, D) / D; score = max(0, K - |d|)."""
 
-    def _per_step_loss(self, pred, event_offset):
-        t = baseline_targets(event_offset, self.horizon)
-        return (pred - t.signed_distance) ** 2, torch.ones_like(pred)
+    def _per_step_loss(self, pred, t):
+        return (pred - t.signed_distance) ** 2
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         d = pred.float().clamp(-1.0, 1.0) * self.horizon

@@ -116,6 +116,12 @@ class CaBPolicy(nn.Module):
         return LossParts(sums={k: v[0] for k, v in parts.items()}, counts={k: v[1] for k, v in parts.items()},
                          extras=extras)
 
+    def target_count(self, batch: PolicyBatch) -> torch.Tensor:
+        """Number of targets ``loss`` will sum over, known before the forward pass (for global normalisation)."""
+        step_mask = batch.step_mask.bool()
+        completion = self.completion_head.target_weights(batch.event_offset, step_mask).sum()
+        return completion + 2 * step_mask.sum()
+
     def completion_score(self, completion: torch.Tensor) -> torch.Tensor:
         """Per-step switching score s_t (BPT: the full triangular kernel over p_t)."""
         return self.completion_head.score(completion)

@@ -1,0 +1,127 @@
+"""Training configs: optimizers (a registry, ``--optimizer.type``), logging, and the training run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from draccus import ChoiceRegistry
+
+from prismatic_cab.conf.data import DataConfig
+from prismatic_cab.conf.experiment import ExperimentConfig
+from prismatic_cab.conf.validation import require, require_choice
+
+
+@dataclass
+class OptimizerConfig(ChoiceRegistry):
+    lr: float = 2e-5                     # peak learning rate (paper: 2e-5)
+    weight_decay: float = 0.1            # decoupled; never on norms, biases, embeddings
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+    warmup_ratio: float = 0.03           # linear warmup, then cosine to zero
+    max_grad_norm: float = 1.0           # global grad-norm clipping (<= 0 disables)
+
+    @classmethod
+    def default_choice_name(cls) -> str:
+        return "adamw"
+
+    @property
+    def optimizer_id(self) -> str:
+        return self.get_choice_name(type(self))
+
+    def __post_init__(self) -> None:
+        require(self.lr > 0, "optimizer.lr", "a positive number", self.lr)
+        require(self.weight_decay >= 0, "optimizer.weight_decay", "a number >= 0", self.weight_decay)
+        require(0 <= self.warmup_ratio < 1, "optimizer.warmup_ratio", "a fraction in [0, 1)", self.warmup_ratio)
+
+
+@OptimizerConfig.register_subclass("adamw")
+@dataclass
+class AdamWConfig(OptimizerConfig):
+    pass
+
+
+@OptimizerConfig.register_subclass("adafactor")
+@dataclass
+class AdafactorConfig(OptimizerConfig):
+    beta2_decay: float = -0.8            # torch.optim.Adafactor semantics (relative step min(lr, 1/sqrt(t)))
+    eps2: float = 1e-3
+
+
+@OptimizerConfig.register_subclass("apollo")
+@dataclass
+class ApolloConfig(OptimizerConfig):
+    rank: int = 256                      # projection rank, capped at min(m, n) / 4
+    scale_type: str = "channel"          # channel-wise gradient scaling
+    scale: float = 1.0
+    update_proj_gap: int = 200           # steps between new random projections
+    proj_seed: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.rank >= 1, "optimizer.rank", "an integer >= 1", self.rank)
+        require_choice(self.scale_type, "optimizer.scale_type", ("channel", "tensor"))
+        require(self.update_proj_gap >= 1, "optimizer.update_proj_gap", "an integer >= 1", self.update_proj_gap)
+
+    def rank_for(self, shape: tuple[int, int]) -> int:
+        return max(1, min(self.rank, min(shape) // 4))
+
+
+@OptimizerConfig.register_subclass("apollo-mini")
+@dataclass
+class ApolloMiniConfig(ApolloConfig):
+    rank: int = 1                        # APOLLO-Mini: rank 1, tensor-wise scaling, scale 128
+    scale_type: str = "tensor"
+    scale: float = 128.0
+
+    def rank_for(self, shape: tuple[int, int]) -> int:
+        return 1
+
+
+@dataclass
+class WandbConfig:
+    mode: str = "disabled"               # disabled | offline | online (online needs a login and the network)
+    project: str = "prismatic-cab"
+    entity: str | None = None            # never defaulted: your own account/team, or none
+
+    def __post_init__(self) -> None:
+        require_choice(self.mode, "wandb.mode", ("disabled", "offline", "online"))
+
+
+@dataclass
+class TrainConfig(ExperimentConfig):
+    run_dir: str = "runs/cab"            # checkpoints/, metrics.jsonl, config.{yaml,json}
+    data_root: str = ""                  # a build_shards output folder ("" = data.root)
+    data: DataConfig = field(default_factory=DataConfig)
+    optimizer: OptimizerConfig = field(default_factory=AdamWConfig)
+    wandb: WandbConfig = field(default_factory=WandbConfig)
+
+    max_steps: int = 100                 # optimizer steps
+    global_batch_size: int = 128         # examples per optimizer step, over all ranks and accumulation
+    per_device_batch_size: int = 4       # accumulation = global / (per_device * world_size)
+    save_interval: int = 50              # steps between checkpoints (0: only at the end)
+    keep_last: int = 2                   # complete checkpoints kept
+    resume: bool = False                 # continue from run_dir's latest complete checkpoint
+    log_interval: int = 1
+
+    device: str = "auto"                 # auto | cpu | cuda
+    backend: str = "auto"                # auto (nccl on CUDA, gloo on CPU) | nccl | gloo
+    precision: str = "auto"              # auto (bf16 params + fp32 reduce on CUDA, fp32 on CPU) | bf16 | fp32
+    activation_checkpointing: bool = False
+    replicate_degree: int = 1            # HSDP: replicas x (world / replicas) shards; 1 = plain FSDP
+    reshard_after_forward: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.max_steps >= 1, "max_steps", "an integer >= 1", self.max_steps)
+        require(self.save_interval >= 0, "save_interval", "an integer >= 0", self.save_interval)
+        require(self.keep_last >= 1, "keep_last", "an integer >= 1", self.keep_last)
+        require(self.global_batch_size >= 1, "global_batch_size", "an integer >= 1", self.global_batch_size)
+        require(self.per_device_batch_size >= 1, "per_device_batch_size", "an integer >= 1",
+                self.per_device_batch_size)
+        require_choice(self.device, "device", ("auto", "cpu", "cuda"))
+        require_choice(self.backend, "backend", ("auto", "nccl", "gloo"))
+        require_choice(self.precision, "precision", ("auto", "bf16", "fp32"))
+        require(self.replicate_degree >= 1, "replicate_degree", "an integer >= 1", self.replicate_degree)
+
+    @property
+    def shard_root(self) -> str:
+        return self.data_root or self.data.root

@@ -1,0 +1,1 @@
+"""Training: process groups, FSDP2 sharding, optimizers, checkpoints, metrics and the training strategies."""

@@ -1,0 +1,41 @@
+"""FSDP2 (``fully_shard``) for the policy: vision tower one unit, each decoder block a unit, then the root.
+
+The frozen tower is sharded like the rest (it is large) but never gathers gradients. Mixed
+precision: bf16 parameters with fp32 gradient reduction on GPUs, plain fp32 on CPUs. HSDP comes
+from a 2-D mesh (replicate x shard). Activation checkpointing uses the HF decoder layers' own
+non-reentrant checkpointing; our forward passes ``use_cache=False``, so recomputation never
+appends to a KV cache twice.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.distributed.device_mesh import DeviceMesh
+from torch.distributed.fsdp import MixedPrecisionPolicy, fully_shard
+
+from prismatic_cab.models.policy import CaBPolicy
+
+
+def mixed_precision(precision: str, device: torch.device) -> tuple[MixedPrecisionPolicy | None, str]:
+    """The policy and its name; ``auto`` is bf16 on CUDA and fp32 elsewhere."""
+    if precision == "auto":
+        precision = "bf16" if device.type == "cuda" else "fp32"
+    if precision == "bf16":
+        return MixedPrecisionPolicy(param_dtype=torch.bfloat16, reduce_dtype=torch.float32), "bf16"
+    return None, "fp32"
+
+
+def apply_fsdp(policy: CaBPolicy, mesh: DeviceMesh, precision: str = "auto", activation_checkpointing: bool = False,
+               reshard_after_forward: bool = True) -> str:
+    """Shard ``policy`` in place; returns the precision used."""
+    if activation_checkpointing:
+        policy.decoder.gradient_checkpointing_enable(gradient_checkpointing_kwargs={"use_reentrant": False})
+    mp_policy, name = mixed_precision(precision, torch.device(mesh.device_type))
+    kwargs = {"mesh": mesh, "reshard_after_forward": reshard_after_forward}
+    if mp_policy is not None:
+        kwargs["mp_policy"] = mp_policy
+    fully_shard(policy.vision_tower, **kwargs)
+    for layer in policy.decoder.layers:
+        fully_shard(layer, **kwargs)
+    fully_shard(policy, **kwargs)
+    return name

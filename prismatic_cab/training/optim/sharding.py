@@ -1,0 +1,78 @@
+"""A view of one (possibly FSDP2-sharded) parameter that optimizers can do exact math on.
+
+FSDP2 shards every parameter along dim 0 (``Shard(0)`` on the mesh's shard dimension; HSDP adds
+a ``Replicate`` dimension). Elementwise math is correct on the local shard as is; anything that
+reduces over dim 0 (column statistics, norms, a projection that mixes rows) must sum over the
+shard group. ``ParamShard`` gives the local tensors, the global shape, this shard's row offset,
+an all-reduce over exactly the ranks that hold other rows, and a way to create optimizer state
+sharded like the parameter (a DTensor, so ``torch.distributed.checkpoint`` can reshard it).
+Never call ``.item()`` on a Partial DTensor: it silently returns the local value.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.distributed as dist
+from torch import Tensor
+
+try:
+    from torch.distributed.tensor import DTensor, Shard
+except ImportError:  # pragma: no cover - very old torch
+    DTensor, Shard = (), None
+
+
+def _contiguous_stride(shape: tuple[int, ...]) -> tuple[int, ...]:
+    stride, acc = [], 1
+    for size in reversed(shape):
+        stride.append(acc)
+        acc *= size
+    return tuple(reversed(stride))
+
+
+class ParamShard:
+    def __init__(self, param: Tensor) -> None:
+        self.param = param
+        self.is_dtensor = isinstance(param, DTensor)
+        self.global_shape = tuple(param.shape)
+        self.groups: list = []
+        self.row_offset = 0
+        if self.is_dtensor:
+            mesh, placements = param.device_mesh, param.placements
+            for dim, placement in enumerate(placements):
+                if isinstance(placement, Shard):
+                    if placement.dim != 0:
+                        raise ValueError(f"only dim-0 sharding is supported, got {placements}")
+                    self.groups.append(mesh.get_group(dim))
+            self.row_offset = self._row_offset()
+
+    def _row_offset(self) -> int:
+        from torch.distributed.tensor._utils import compute_local_shape_and_global_offset
+
+        _, offset = compute_local_shape_and_global_offset(self.global_shape, self.param.device_mesh,
+                                                          self.param.placements)
+        return int(offset[0]) if offset else 0
+
+    @property
+    def sharded(self) -> bool:
+        return bool(self.groups)
+
+    def local(self, t: Tensor) -> Tensor:
+        return t.to_local() if isinstance(t, DTensor) else t
+
+    def all_reduce_sum(self, t: Tensor) -> Tensor:
+        """In-place sum over the ranks that hold the other rows (no-op when unsharded)."""
+        for group in self.groups:
+            dist.all_reduce(t, op=dist.ReduceOp.SUM, group=group)
+        return t
+
+    def sum_sq(self, local: Tensor) -> Tensor:
+        """Global sum of squares of a tensor sharded like the parameter's rows."""
+        return self.all_reduce_sum(local.float().square().sum().reshape(1))[0]
+
+    def like_param(self, local: Tensor, global_shape: tuple[int, ...]) -> Tensor:
+        """Optimizer state whose rows are sharded like the parameter's (DTensor when sharded)."""
+        if not self.is_dtensor:
+            return local
+        return DTensor.from_local(local, device_mesh=self.param.device_mesh, placements=self.param.placements,
+                                  run_check=False, shape=torch.Size(global_shape),
+                                  stride=_contiguous_stride(global_shape))

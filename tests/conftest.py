@@ -42,3 +42,21 @@ def policies():
     """One tiny policy per completion variant, built once per test module."""
     torch.manual_seed(0)
     return {name: get_policy(tiny_config(name)).eval() for name in COMPLETIONS}
+
+
+@pytest.fixture(scope="session")
+def demo_shards(tmp_path_factory):
+    """A small shard folder built from synthetic VPT-format recordings (shared by the training tests)."""
+    from prismatic_cab.conf.data import BuildShardsConfig, CropConfig
+    from prismatic_cab.data.shards.builder import build_shards
+    from prismatic_cab.data.vpt.synthetic import SyntheticSpec, write_synthetic_recording
+
+    root = tmp_path_factory.mktemp("demo_recordings")
+    for i in range(4):
+        write_synthetic_recording(root, SyntheticSpec(
+            f"v7/demo-s{i}-20220103-09000{i}", num_lines=70, seed=i,
+            increments={"minecraft.mine_block:minecraft.oak_log": [30 + i]}))
+    out = tmp_path_factory.mktemp("demo_shards")
+    build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0.0,
+                                   test_fraction=0.0, crop=CropConfig(pre_event=20, post_buffer=4)), progress=False)
+    return out

@@ -16,7 +16,7 @@ from prismatic_cab.models.backbone import build_paligemma, paligemma_hf_config
 
 ROOT = Path(__file__).parents[1]
 sys.path.insert(0, str(ROOT / "vla_scripts"))
-from inspect_model import inspect  # noqa: E402
+from inspect_model import InspectConfig, inspect  # noqa: E402
 
 PALIGEMMA_3B_PARAMS = 2_923_466_480  # PaliGemmaForConditionalGeneration(paligemma-3b-pt-224), tied head counted once
 
@@ -32,7 +32,7 @@ def new_params(hidden: int, bpt: int, conditions: bool) -> int:
     ("baseline_binary_paligemma_3b", 1, False), ("baseline_signed_distance_paligemma_3b", 1, False),
 ])
 def test_3b_counts_on_meta(name, bpt, conditions):
-    report = inspect(load_experiment_config(ExperimentConfig, ROOT / "configs" / f"{name}.yaml"))
+    report = inspect(load_experiment_config(InspectConfig, ROOT / "configs" / f"{name}.yaml"))
     params = report["params"]
     assert params["total"] == PALIGEMMA_3B_PARAMS + new_params(2048, bpt, conditions)
     by = params["by_module"]
@@ -81,3 +81,27 @@ def test_meta_build_allocates_nothing():
     assert all(p.is_meta for p in policy.parameters())
     hf = paligemma_hf_config(cfg.model.backbone)
     assert hf.text_config.num_image_tokens == 256 and hf.vision_config.intermediate_size == 4304
+
+
+def test_memory_plan_comes_from_the_optimizers_own_state():
+    path = ROOT / "configs" / "cab_paligemma_3b.yaml"
+
+    def plan(opt, world):
+        cfg = load_experiment_config(InspectConfig, path, ["--optimizer.type", opt, "--world_size", str(world)])
+        return inspect(cfg)
+
+    adamw1, adamw2 = plan("adamw", 1), plan("adamw", 2)
+    trainable = adamw1["params"]["trainable"]
+    assert adamw1["memory"]["optimizer_state_total"] == 2 * 4 * trainable  # two fp32 moments
+    assert adamw1["memory"]["per_rank"]["optimizer_state"] == 2 * 4 * trainable
+    per_rank = adamw2["memory"]["per_rank"]
+    assert 0.5 <= per_rank["optimizer_state"] / (8 * trainable) <= 0.5 + 1e-3  # sharded in two
+    assert per_rank["grads"] == per_rank["optimizer_state"] // 2
+    policy = get_policy(load_experiment_config(ExperimentConfig, path).model, device="meta")
+    expected = sum(4 * (p.shape[0] + p.shape[1]) if p.dim() == 2 else 4 * p.numel()
+                   for p in policy.parameters() if p.requires_grad)
+    assert plan("adafactor", 1)["memory"]["optimizer_state_total"] == expected  # factored statistics
+    apollo, mini = plan("apollo", 2)["memory"], plan("apollo-mini", 2)["memory"]
+    assert mini["optimizer_state_total"] < apollo["optimizer_state_total"] < adamw1["memory"]["optimizer_state_total"]
+    for m in (apollo, mini):
+        assert set(m["per_rank"]) >= {"params", "grads", "optimizer_state", "activations"}

@@ -2,8 +2,9 @@
 
     python vla_scripts/inspect_model.py --config_path configs/cab_paligemma_3b.yaml
 
-The last line printed is one JSON object: params (total/trainable/frozen/by_module), vocab sizes
-and the sequence token counts.
+The last line printed is one JSON object: params (total/trainable/frozen/by_module), vocab sizes,
+the sequence token counts and the per-rank memory plan for ``--optimizer.type`` on ``--world_size``
+ranks (optimizer state as our implementations allocate it).
 """
 
 from __future__ import annotations
@@ -13,18 +14,20 @@ import sys
 from dataclasses import dataclass
 from typing import Sequence
 
-from prismatic_cab.conf import ExperimentConfig, parse_cli
+from prismatic_cab.conf import parse_cli
+from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.models import get_policy
 from prismatic_cab.models.accounting import parameter_counts, sequence_counts
+from prismatic_cab.training.memory_plan import memory_plan
 from prismatic_cab.util.cli import run_cli
 
 
 @dataclass
-class InspectConfig(ExperimentConfig):
-    pass
+class InspectConfig(TrainConfig):
+    world_size: int = 1                  # ranks the memory plan assumes
 
 
-def inspect(cfg: ExperimentConfig) -> dict[str, object]:
+def inspect(cfg: InspectConfig) -> dict[str, object]:
     policy = get_policy(cfg.model, device="meta")
     vocab = {
         "bpt": policy.completion_head.vocab.size if policy.is_bpt else 0,
@@ -38,6 +41,8 @@ def inspect(cfg: ExperimentConfig) -> dict[str, object]:
         "params": parameter_counts(policy),
         "vocab": vocab,
         "sequence": sequence_counts(policy),
+        "memory": memory_plan(policy, cfg.optimizer, cfg.world_size, cfg.per_device_batch_size,
+                              "fp32" if cfg.precision == "fp32" else "bf16", cfg.activation_checkpointing),
     }
 
 

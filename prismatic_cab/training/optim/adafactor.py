@@ -21,12 +21,23 @@ class Adafactor(ShardAwareOptimizer):
                  weight_decay: float = 0.0) -> None:
         super().__init__(params, dict(lr=lr, beta2_decay=beta2_decay, eps=tuple(eps), d=d, weight_decay=weight_decay))
 
+    def init_state(self, p, group, state) -> None:
+        shard = self.shard(p)
+        state["step"] = 0
+        if len(shard.global_shape) == 2:
+            rows, cols = shard.global_shape
+            param = shard.local(p)
+            state["row_var"] = shard.like_param(param.new_zeros(param.shape[0], 1), (rows, 1))
+            state["col_var"] = param.new_zeros(1, cols)  # global statistics: identical on every rank
+        else:
+            state["variance"] = shard.zeros_like_param()
+
     def update(self, p, group, state) -> None:
         shard = self.shard(p)
         param, grad = shard.local(p), shard.local(p.grad)
         eps1, eps2 = group["eps"]
         eps1 = torch.finfo(param.dtype).eps if eps1 is None else eps1
-        state["step"] = state.get("step", 0) + 1
+        state["step"] += 1
         step = state["step"]
         one_minus_beta2 = step ** group["beta2_decay"]
         rho = min(group["lr"], 1.0 / math.sqrt(step))
@@ -37,9 +48,6 @@ class Adafactor(ShardAwareOptimizer):
             param.mul_(1.0 - group["lr"] * group["weight_decay"])
         if len(shard.global_shape) == 2:
             rows, cols = shard.global_shape
-            if "row_var" not in state:
-                state["row_var"] = shard.like_param(param.new_zeros(param.shape[0], 1), (rows, 1))
-                state["col_var"] = param.new_zeros(1, cols)  # global statistics: identical on every rank
             row_var, col_var = shard.local(state["row_var"]), state["col_var"]
             sq = grad.float().square()
             row_var.lerp_(sq.sum(-1, keepdim=True).div_(cols).to(row_var.dtype), one_minus_beta2)
@@ -48,8 +56,6 @@ class Adafactor(ShardAwareOptimizer):
             row_mean = shard.all_reduce_sum(row_var.sum().reshape(1)) / rows
             var_estimate = (row_var @ col_var).div_(row_mean.clamp_(min=eps1))
         else:
-            if "variance" not in state:
-                state["variance"] = torch.zeros_like(p)
             variance = shard.local(state["variance"])
             variance.lerp_(grad * grad, one_minus_beta2)
             var_estimate = variance.clone()

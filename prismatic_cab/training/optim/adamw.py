@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import torch
-
 from prismatic_cab.training.optim.base import ShardAwareOptimizer, adam_moments
 
 
@@ -14,12 +12,17 @@ class AdamW(ShardAwareOptimizer):
                  weight_decay: float = 0.0) -> None:
         super().__init__(params, dict(lr=lr, betas=tuple(betas), eps=eps, weight_decay=weight_decay))
 
+    def init_state(self, p, group, state) -> None:
+        state["step"] = 0
+        shard = self.shard(p)
+        state["exp_avg"], state["exp_avg_sq"] = shard.zeros_like_param(), shard.zeros_like_param()
+
     def update(self, p, group, state) -> None:
         shard = self.shard(p)
         param, grad = shard.local(p), shard.local(p.grad)
         beta1, beta2 = group["betas"]
-        state["step"] = state.get("step", 0) + 1
-        m, v = adam_moments(state, grad, beta1, beta2, lambda: torch.zeros_like(p, memory_format=torch.preserve_format))
+        state["step"] += 1
+        m, v = adam_moments(state, grad, beta1, beta2)
         bc1, bc2 = 1.0 - beta1 ** state["step"], 1.0 - beta2 ** state["step"]
         if group["weight_decay"]:
             param.mul_(1.0 - group["lr"] * group["weight_decay"])

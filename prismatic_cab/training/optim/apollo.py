@@ -42,16 +42,35 @@ class Apollo(ShardAwareOptimizer):
         self.seed = seed
         self._proj_cache: dict[tuple[int, int], torch.Tensor] = {}
 
+    def _projected(self, shard, group) -> bool:
+        return group["rank"] is not None and len(shard.global_shape) == 2
+
+    def init_state(self, p, group, state) -> None:
+        shard = self.shard(p)
+        state["step"] = 0
+        if not self._projected(shard, group):
+            state["exp_avg"], state["exp_avg_sq"] = shard.zeros_like_param(), shard.zeros_like_param()
+            return
+        rows, cols = shard.global_shape
+        rank, param = group["rank"], shard.local(p)
+        if rows >= cols:  # tall: moments of G P^T, rows sharded like the parameter
+            make = lambda: shard.like_param(param.new_zeros(param.shape[0], rank, dtype=torch.float32),  # noqa: E731
+                                            (rows, rank))
+        else:             # wide: moments of P G, replicated
+            make = lambda: param.new_zeros(rank, cols, dtype=torch.float32)  # noqa: E731
+        state["exp_avg"], state["exp_avg_sq"] = make(), make()
+        state["scaled_grad_norm"] = param.new_zeros((), dtype=torch.float32)  # 0 = no previous step yet
+
     def update(self, p, group, state) -> None:
         shard = self.shard(p)
         param, grad = shard.local(p), shard.local(p.grad)
         beta1, beta2 = group["betas"]
-        state["step"] = state.get("step", 0) + 1
+        state["step"] += 1
         step = state["step"]
         bc1, bc2 = 1.0 - beta1**step, 1.0 - beta2**step
         step_size = group["lr"] * math.sqrt(bc2) / bc1
-        if group["rank"] is None or len(shard.global_shape) != 2:
-            m, v = adam_moments(state, grad, beta1, beta2, lambda: torch.zeros_like(p))
+        if not self._projected(shard, group):
+            m, v = adam_moments(state, grad, beta1, beta2)
             param.add_(m / v.sqrt().add_(group["eps"]), alpha=-step_size)
         else:
             param.add_(self._scaled_gradient(p, shard, grad, group, state), alpha=-step_size)
@@ -73,12 +92,10 @@ class Apollo(ShardAwareOptimizer):
         g = grad.float()
         if tall:  # (m_local x n) @ (n x r): rows stay local
             low = g @ proj.float().t()
-            make = lambda: shard.like_param(low.new_zeros(low.shape), (rows, rank))  # noqa: E731
         else:     # (r x m_local) @ (m_local x n), summed over the shard group
             local_rows = proj[shard.row_offset:shard.row_offset + g.shape[0]].float()
             low = shard.all_reduce_sum(local_rows.t() @ g)
-            make = lambda: low.new_zeros(low.shape)  # noqa: E731
-        m, v = adam_moments(state, low, *group["betas"], make)
+        m, v = adam_moments(state, low, *group["betas"])
         normed = m / v.sqrt().add_(group["eps"])
         if group["scale_type"] == "channel":
             if tall:  # per row of G: norms over the r projected columns (local rows)
@@ -93,11 +110,10 @@ class Apollo(ShardAwareOptimizer):
             factor = num / (den + 1e-8)
         scaled = g * factor
         norm = shard.sum_sq(scaled).sqrt()
-        if "scaled_grad_norm" in state:  # Fira's norm-growth limiter
+        if state["step"] > 1:  # Fira's norm-growth limiter
             limiter = torch.clamp(norm / (state["scaled_grad_norm"] + 1e-8), min=group["limiter_growth"])
             limiter = limiter / group["limiter_growth"]
             scaled = scaled / limiter
-            state["scaled_grad_norm"] = norm / limiter
-        else:
-            state["scaled_grad_norm"] = norm
+            norm = norm / limiter
+        state["scaled_grad_norm"].copy_(norm)
         return (scaled * math.sqrt(group["scale"])).to(grad.dtype)

@@ -34,19 +34,44 @@ class ShardAwareOptimizer(torch.optim.Optimizer):
             for p in group["params"]:
                 if p.grad is None:
                     continue
-                self.update(p, group, self.state[p])
+                state = self.state[p]
+                if not state:
+                    self.init_state(p, group, state)
+                self.update(p, group, state)
         return loss
+
+    def init_state(self, p: Tensor, group: dict, state: dict) -> None:  # pragma: no cover - abstract
+        """Allocate this parameter's state (also used, on ``meta`` shards, by the memory plan)."""
+        raise NotImplementedError
 
     def update(self, p: Tensor, group: dict, state: dict) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def plan_state_bytes(self, shards: dict[int, ParamShard]) -> int:
+        """Bytes of state one rank holds, allocating it for the given (e.g. simulated, meta) shards."""
+        self._shards.update(shards)
+        total = 0
+        for group in self.param_groups:
+            for p in group["params"]:
+                state: dict = {}
+                self.init_state(p, group, state)
+                total += sum(v.numel() * v.element_size() for v in _tensors(state))
+        return total
 
-def adam_moments(state: dict, grad: Tensor, beta1: float, beta2: float, make) -> tuple[Tensor, Tensor]:
-    """Update (and lazily create with ``make``) the first/second moments of ``grad``; returns local views."""
-    if "exp_avg" not in state:
-        state["exp_avg"], state["exp_avg_sq"] = make(), make()
-    m = state["exp_avg"].to_local() if hasattr(state["exp_avg"], "to_local") else state["exp_avg"]
-    v = state["exp_avg_sq"].to_local() if hasattr(state["exp_avg_sq"], "to_local") else state["exp_avg_sq"]
+
+def _tensors(state: dict):
+    for v in state.values():
+        if isinstance(v, Tensor):
+            yield v.to_local() if hasattr(v, "to_local") else v
+
+
+def local(t: Tensor) -> Tensor:
+    return t.to_local() if hasattr(t, "to_local") else t
+
+
+def adam_moments(state: dict, grad: Tensor, beta1: float, beta2: float) -> tuple[Tensor, Tensor]:
+    """Update the first/second moments in ``state`` with ``grad``; returns their local views."""
+    m, v = local(state["exp_avg"]), local(state["exp_avg_sq"])
     m.mul_(beta1).add_(grad, alpha=1.0 - beta1)
     v.mul_(beta2).addcmul_(grad, grad, value=1.0 - beta2)
     return m, v

@@ -52,12 +52,27 @@ class ParamShard:
                                                           self.param.placements)
         return int(offset[0]) if offset else 0
 
+    @classmethod
+    def simulated(cls, param: Tensor, world_size: int) -> ParamShard:
+        """Rank 0's shard of ``param`` under ``world_size``-way dim-0 sharding, as a ``meta`` tensor (memory plans)."""
+        shard = cls(param)
+        rows = -(-param.shape[0] // world_size) if param.dim() else 1
+        shard._local = torch.empty((min(rows, param.shape[0]), *param.shape[1:]) if param.dim() else (),
+                                   dtype=param.dtype, device="meta")
+        return shard
+
     @property
     def sharded(self) -> bool:
         return bool(self.groups)
 
     def local(self, t: Tensor) -> Tensor:
+        if t is self.param and getattr(self, "_local", None) is not None:
+            return self._local
         return t.to_local() if isinstance(t, DTensor) else t
+
+    def zeros_like_param(self) -> Tensor:
+        """Optimizer state shaped and sharded exactly like the parameter."""
+        return self.like_param(torch.zeros_like(self.local(self.param)), self.global_shape)
 
     def all_reduce_sum(self, t: Tensor) -> Tensor:
         """In-place sum over the ranks that hold the other rows (no-op when unsharded)."""

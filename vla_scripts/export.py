@@ -1,0 +1,39 @@
+"""Export a training checkpoint's trainable modules for evaluation (offline, CPU, no process group).
+
+    python vla_scripts/export.py --checkpoint runs/demo/train/checkpoints/latest --out runs/demo/export
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.validation import require
+from prismatic_cab.export import export_checkpoint
+from prismatic_cab.util.cli import run_cli
+
+
+@dataclass
+class ExportConfig:
+    checkpoint: str = ""                 # a checkpoint folder (step-NNNNNN) or its run's checkpoints/latest
+    out: str = ""                        # export folder (model.safetensors, config.json, manifest.json)
+
+    def __post_init__(self) -> None:
+        require(bool(self.checkpoint), "checkpoint", "a checkpoint folder", self.checkpoint)
+        require(bool(self.out), "out", "an output folder", self.out)
+
+
+def main(argv: Sequence[str]) -> dict:
+    cfg = parse_cli(ExportConfig, argv)
+    manifest = export_checkpoint(cfg.checkpoint, cfg.out)
+    summary = {"out": cfg.out, "step": manifest["step"], "num_parameters": manifest["num_parameters"],
+               "sha256": manifest["sha256"]}
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    run_cli(main, sys.argv[1:])

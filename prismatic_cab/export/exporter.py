@@ -66,7 +66,8 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
         "completion": cfg.model.completion.head_id,
         "trainable_modules": [name for name, m in groups.items() if any(p.requires_grad for p in m.parameters())],
         "rebuilt_from_config": [name for name, m in groups.items() if not any(p.requires_grad for p in m.parameters())],
-        "tensors": {k: {"shape": list(v.shape), "dtype": str(v.dtype).removeprefix("torch.")} for k, v in tensors.items()},
+        "tensors": {k: {"shape": list(v.shape), "dtype": str(v.dtype).removeprefix("torch.")}
+                    for k, v in tensors.items()},
         "num_parameters": sum(v.numel() for v in tensors.values()),
         "sha256": sha256_file(weights),
     }

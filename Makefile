@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) vla_scripts/smoke.py --config_path configs/cab_tiny.yaml --run_dir runs/demo
+	$(PY) vla_scripts/run_demo.py --out runs/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -1,0 +1,46 @@
+"""Write demo recordings in the VPT contractor format plus ``ground_truth.json``.
+
+    python vla_scripts/make_demo_data.py --out runs/demo/recordings --episodes_per_task 8 --seed 0 \
+        [--tasks '[mine:oak_log, combat:cow]'] [--workers 2]
+
+Source today: synthetic recordings with known events (``prismatic_cab.data.demo_source``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.validation import require
+from prismatic_cab.data.demo_source import make_demo_recordings
+from prismatic_cab.util.cli import run_cli
+
+
+@dataclass
+class DemoDataConfig:
+    out: str = ""                        # output folder of recordings
+    episodes_per_task: int = 8
+    seed: int = 0
+    tasks: list[str] = field(default_factory=list)  # task ids; empty = the demo's default four
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        require(bool(self.out), "out", "an output folder", self.out)
+        require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
+        require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
+
+
+def main(argv: Sequence[str]) -> dict:
+    cfg = parse_cli(DemoDataConfig, argv)
+    truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
+                                 progress=sys.stderr.isatty())
+    summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"])}
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    run_cli(main, sys.argv[1:])

@@ -173,13 +173,14 @@ def test_cli_prints_a_summary(built, tmp_path):
         assert any(m.name.endswith(".meta.json") for m in tar.getmembers())
 
 
-def test_pipeline_finds_exactly_the_demo_ground_truth(tmp_path):
-    from prismatic_cab.data.demo_source import make_demo_recordings
+def test_pipeline_finds_exactly_the_testbed_ground_truth(tmp_path):
+    from prismatic_cab.sim.demo_data import make_demo_recordings
 
-    truth = make_demo_recordings(tmp_path / "rec", ["mine:oak_log", "smelt:iron_ingot"], 3, seed=1)
-    manifest = build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "out")),
-                            progress=False)
+    truth = make_demo_recordings(tmp_path / "rec", ["mine:oak_log", "craft:crafting_table", "smelt:glass"], 2, seed=1)
+    manifest = build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "out"),
+                                              dev_fraction=0.0, test_fraction=0.0), progress=False)
     found = sorted((e["recording"], e["task"], e["t_star"]) for e in manifest["events"])
     assert found == sorted(tuple(e) for e in truth["events"])
+    assert all(ep["success"] for ep in truth["episodes"])
     on_disk = json.loads((tmp_path / "rec" / "ground_truth.json").read_text())
     assert len(on_disk["episodes"]) == 6 and on_disk["events"] == truth["events"]

@@ -3,7 +3,7 @@
     python vla_scripts/make_demo_data.py --out runs/demo/recordings --episodes_per_task 8 --seed 0 \
         [--tasks '[mine:oak_log, combat:cow]'] [--workers 2]
 
-Source today: synthetic recordings with known events (``prismatic_cab.data.demo_source``).
+Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorded as VPT data.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.validation import require
-from prismatic_cab.data.demo_source import make_demo_recordings
+from prismatic_cab.sim.demo_data import make_demo_recordings
 from prismatic_cab.util.cli import run_cli
 
 

@@ -47,7 +47,8 @@ def main(argv: list[str]) -> dict:
     run_dir = out / "train"
     resume = ["--resume", "true"] if (run_dir / "checkpoints" / "latest").exists() else []
     train = stage("train", [py, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={args.nproc}",
-                            str(HERE / "train.py"), "--config_path", args.config_path, "--data_root", str(out / "shards"),
+                            str(HERE / "train.py"), "--config_path", args.config_path,
+                            "--data_root", str(out / "shards"),
                             "--run_dir", str(run_dir), "--max_steps", str(args.max_steps), "--global_batch_size", "8",
                             "--per_device_batch_size", "2", "--save_interval", str(max(1, args.max_steps // 2)),
                             "--optimizer.lr", "3e-4", "--data.num_workers", "1", *resume])

@@ -62,6 +62,8 @@ def init_distributed(device: str = "auto", backend: str = "auto", replicate_degr
                 raise ValueError(f"WORLD_SIZE={world} without MASTER_ADDR: launch multi-rank jobs with torchrun")
             dist.init_process_group(backend, store=dist.HashStore(), rank=0, world_size=1)
     if world % replicate_degree:
+        if owns:  # leave no half-initialised process group behind
+            dist.destroy_process_group()
         raise ValueError(f"replicate_degree={replicate_degree} must divide the world size {world}")
     if replicate_degree > 1:
         mesh = init_device_mesh(device_type, (replicate_degree, world // replicate_degree),

@@ -1,0 +1,56 @@
+"""Records testbed episodes in the VPT contractor format (640x360 mp4 at 20 fps + jsonl).
+
+As in VPT, the video carries no GUI cursor (the loader draws it from ``mouse.x/y``); line i holds
+the action taken on frame i, the cursor and GUI state shown on frame i, and the cumulative stats
+after that action, so an event's line is the step that caused it. The episode's ground truth
+lists, for every registered task whose stat rose, the first such line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from prismatic_cab.data.tasks import TASKS as REGISTRY
+from prismatic_cab.data.vpt.writer import ActionLogger, RecordingWriter
+from prismatic_cab.sim.env import make_env
+from prismatic_cab.sim.experts import make_expert
+
+
+def stats_json(stats: dict) -> dict[str, int]:
+    return {f"minecraft.{kind}:minecraft.{item}": n for kind, items in stats.items() for item, n in items.items() if n}
+
+
+def record_episode(task: str, seed: int, out_dir: str | Path, name: str, max_steps: int = 600) -> dict:
+    env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
+    expert = make_expert(env)
+    writer, logger = RecordingWriter(out_dir, name), ActionLogger()
+    frame = env.render_frame(cursor=False)
+    first_seen: dict[str, int] = {}
+    start = stats_json(env.stats)
+    try:
+        for t in range(max_steps):
+            gui_open, cursor = env.gui is not None, tuple(env.gui.cursor) if env.gui else (640.0, 360.0)
+            p = env.player
+            action = expert()
+            obs, _, terminated, truncated, info = env.step(action)
+            writer.add_frame(frame)
+            now = stats_json(env.stats)
+            for key, value in now.items():
+                if key not in first_seen and value > start.get(key, 0):
+                    first_seen[key] = t
+            writer.add_line({**logger.fields(action, cursor), "isGuiOpen": gui_open,
+                             "isGuiInventory": gui_open and env.gui is not None and env.gui.screen == "inventory",
+                             "yaw": p.yaw, "pitch": p.pitch, "xpos": p.x, "ypos": 64.0, "zpos": p.z, "tick": t,
+                             "milli": 50 * t, "serverTick": t, "serverTickDurationMs": 1.0,
+                             "inventory": [{"type": k, "quantity": v} for k, v in sorted(info["inventory"].items())],
+                             "health": info["health"], "stats": now})
+            frame = obs["image"]
+            if expert.done or terminated or truncated:
+                break
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
+    events = [[name, t.task_id, first_seen[t.stat_key]] for t in REGISTRY.values() if t.stat_key in first_seen]
+    return {"recording": name, "task": task, "success": env.success_t[0] is not None, "t_star": env.success_t[0],
+            "events": sorted(events, key=lambda e: e[1]), "steps": writer.num_lines}

@@ -1,0 +1,163 @@
+"""The embedded testbed: MineStudio-style interfaces, determinism, experts, GUI crafting, death, recorder."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from prismatic_cab.actions import ActionTokenizer
+from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
+from prismatic_cab.data.vpt import count_frames, jsonl_to_actions, read_jsonl
+from prismatic_cab.sim import COMPOSITES, TASKS, make_env, make_expert
+from prismatic_cab.sim import gui as G
+from prismatic_cab.sim.experts import idle
+from prismatic_cab.sim.recorder import record_episode
+
+
+def rollout(task, seed, steps=600, size=(64, 64)):
+    env = make_env(task, seed=seed, render_size=size)
+    expert = make_expert(env)
+    for _ in range(steps):
+        env.step(expert())
+        if env.success_t[0] is not None:
+            break
+    return env
+
+
+def test_tasks_cover_every_group():
+    groups = {}
+    for t in TASKS:
+        groups.setdefault(t.split(":")[0], []).append(t)
+    assert all(len(groups[g]) >= 4 for g in ("mine", "combat", "craft", "smelt"))
+
+
+def test_interfaces_match_minestudio():
+    env = make_env("mine:oak_log", seed=0, render_size=(224, 224))
+    obs, info = env.reset(seed=0)
+    assert obs["image"].shape == (224, 224, 3) and obs["image"].dtype == np.uint8
+    for key in ("mine_block", "craft_item", "kill_entity", "pickup", "use_item", "inventory", "isGuiOpen", "health"):
+        assert key in info
+    out = env.step({**{k: 0 for k in ENV_BUTTON_KEYS}, "camera": np.array([1.0, -3.0])})
+    assert len(out) == 5 and out[1] == 0.0 and out[2] is False
+    assert TokenizerRoundTrip.check(env)
+
+
+class TokenizerRoundTrip:
+    @staticmethod
+    def check(env) -> bool:  # decoded tokens are valid env actions
+        tok = ActionTokenizer()
+        env.step(tok.decode(*tok.encode({"forward": 1, "camera": np.array([0.0, 2.0])})))
+        return True
+
+
+def test_same_seed_and_actions_give_identical_frames_and_infos():
+    def run():
+        env = make_env("combat:cow", seed=11, render_size=(96, 96))
+        rng = np.random.default_rng(0)
+        frames, infos = [], []
+        for _ in range(60):
+            a = idle() | {"forward": int(rng.random() < 0.6), "attack": int(rng.random() < 0.5),
+                          "camera": rng.normal(0, 4, 2)}
+            obs, *_, info = env.step(a)
+            frames.append(obs["image"])
+            infos.append(info)
+        return frames, infos
+
+    (fa, ia), (fb, ib) = run(), run()
+    assert all(np.array_equal(a, b) for a, b in zip(fa, fb)) and ia == ib
+    other = make_env("combat:cow", seed=12, render_size=(96, 96))
+    same = make_env("combat:cow", seed=11, render_size=(96, 96))
+    assert not np.array_equal(other.render_frame(), same.render_frame())
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_expert_succeeds_and_keeps_acting_after_success(task):
+    succeeded = 0
+    for seed in range(3):
+        env = rollout(task, seed)
+        succeeded += env.success_t[0] is not None
+    assert succeeded == 3
+    expert = make_expert(env)
+    for _ in range(400):  # post-boundary behaviour, then done
+        env.step(expert())
+        if expert.done:
+            break
+    assert expert.done and env.t > env.success_t[0] + 20
+
+
+@pytest.mark.parametrize("pair", list(COMPOSITES))
+def test_composites_with_an_oracle_switch(pair):
+    env = make_env(list(pair), seed=2, render_size=(64, 64))
+    expert = make_expert(env)
+    for _ in range(1800):
+        env.step(expert())
+        if env.success_t[0] is not None:
+            env.set_active(1)
+        if env.success_t[1] is not None:
+            break
+    assert env.success_t[0] is not None and env.success_t[1] is not None
+    assert env.success_t[0] < env.success_t[1]
+
+
+def test_crafting_needs_the_cursor():
+    env = make_env("craft:crafting_table", seed=0, render_size=(64, 64))
+    env.step(idle() | {"inventory": 1})
+    assert env.gui is not None and env.gui.screen == "inventory"
+    env.step(idle() | {"attack": 1})  # clicking at the centre hits no button
+    assert env.stats["craft_item"] == {} and env.player.inventory == {"oak_planks": 4}
+    target = G.center(G.button_rect(2))  # crafting_table in the inventory screen
+    for _ in range(60):
+        x, y = env.gui.cursor
+        env.step(idle() | {"camera": np.clip([(target[1] - y) * 0.15, (target[0] - x) * 0.15], -5, 5)})
+    env.step(idle() | {"attack": 1})
+    assert env.stats["craft_item"] == {"crafting_table": 1}
+    assert env.player.inventory == {"crafting_table": 1}
+    env.step(idle() | {"attack": 1})  # held, not a new click; and no planks left anyway
+    env.step(idle())
+    env.step(idle() | {"attack": 1})
+    assert env.stats["craft_item"] == {"crafting_table": 1}
+
+
+def test_death_drops_items_and_respawns_without_ending_the_episode():
+    env = make_env("combat:zombie", seed=0, render_size=(64, 64))
+    zombie = next(m for m in env.mobs if m.kind == "zombie")
+    zombie.x, zombie.z = env.player.x + 0.8, env.player.z
+    terminated = truncated = False
+    for _ in range(200):
+        zombie.x, zombie.z = env.player.x + 0.8, env.player.z  # stand still and let it hit
+        _, _, terminated, truncated, info = env.step(idle())
+        if env.deaths:
+            break
+    assert env.deaths == 1 and not terminated and not truncated
+    assert info["health"] == 20 and info["inventory"] == {}
+    assert any(i.item == "wooden_sword" for i in env.items)
+    assert (env.player.x, env.player.z) == env.spawn
+
+
+def test_mining_shows_progress_before_the_event():
+    env = make_env("mine:dirt", seed=0, render_size=(128, 128))
+    expert = make_expert(env)
+    frames = []
+    for _ in range(600):
+        env.step(expert())
+        frames.append((env.mining[1], env.render_frame()))
+        if env.success_t[0] is not None:
+            break
+    cracking = [f for p, f in frames if p > 0]
+    assert len(cracking) >= 3  # several visibly different frames before the block breaks
+    assert not np.array_equal(cracking[0], cracking[-1])
+
+
+def test_recorder_writes_the_vpt_format(tmp_path):
+    info = record_episode("craft:stick", 4, tmp_path, "testbed/stick-0")
+    lines = read_jsonl(tmp_path / "testbed/stick-0.jsonl")
+    assert len(lines) == info["steps"] == count_frames(tmp_path / "testbed/stick-0.mp4")
+    acts = jsonl_to_actions(lines)
+    assert acts.gui_open.any() and (acts.keys[:, ENV_BUTTON_KEYS.index("inventory")] == 1).any()
+    assert info["success"] and info["t_star"] is not None
+    key = "minecraft.craft_item:minecraft.stick"
+    assert lines[info["t_star"]]["stats"].get(key, 0) > lines[0]["stats"].get(key, 0)
+    assert lines[info["t_star"] - 1]["stats"].get(key, 0) == lines[0]["stats"].get(key, 0)
+    assert json.dumps(lines[0])  # plain json

@@ -1,0 +1,48 @@
+"""Testbed speed: env steps/s with rendering at 224x224, and recording steps/s (640x360 + H.264 mp4).
+
+    python vla_scripts/bench_sim.py [--steps 2000] [--episodes 4]
+
+Single process (one core's worth of work). Last line JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+
+from prismatic_cab.sim import make_env, make_expert
+from prismatic_cab.sim.recorder import record_episode
+
+
+def main(argv: list[str]) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--episodes", type=int, default=4)
+    args = parser.parse_args(argv)
+    result = {}
+    for task in ("mine:oak_log", "combat:cow", "craft:crafting_table"):
+        env = make_env(task, seed=0, render_size=(224, 224), max_steps=10**9)
+        expert = make_expert(env, seed=0)
+        actions = [expert() for _ in range(64)]  # fixed actions: measure the env, not the expert
+        start = time.perf_counter()
+        for i in range(args.steps):
+            env.step(actions[i % len(actions)])
+        result[f"env_steps_per_s_224_{task}"] = round(args.steps / (time.perf_counter() - start), 1)
+    with tempfile.TemporaryDirectory() as out:
+        steps, start = 0, time.perf_counter()
+        for k, task in enumerate(["mine:oak_log", "combat:cow", "craft:crafting_table", "smelt:iron_ingot"]
+                                 [: args.episodes]):
+            steps += record_episode(task, k, out, f"bench/{k}")["steps"]
+        result["record_steps_per_s_640x360_mp4"] = round(steps / (time.perf_counter() - start), 1)
+    result["env_steps_per_s_224_min"] = min(v for k, v in result.items() if k.startswith("env_steps"))
+    for key, value in result.items():
+        print(f"{key:<48} {value}")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

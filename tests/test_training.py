@@ -205,3 +205,19 @@ def test_two_rank_cli_reports_metrics(reference_run):
     assert (reference_run / "config.yaml").is_file() and (reference_run / "config.json").is_file()
     saved = sorted(p.name for p in (reference_run / "checkpoints").iterdir())
     assert saved == ["latest", "step-000002", "step-000004"]
+
+
+def test_hsdp_mesh_takes_the_same_steps(reference_run, demo_shards, tmp_path):
+    run = tmp_path / "hsdp"
+    torchrun(2, base_args(demo_shards, run, replicate_degree=2))  # 2 replicas x 1 shard
+    for a, b in zip(losses(run), losses(reference_run)):
+        assert abs(a - b) <= 1e-5 * abs(b)
+
+
+def test_activation_checkpointing_does_not_change_the_losses(demo_shards, tmp_path):
+    plain = in_process(demo_shards, tmp_path / "plain", max_steps=2, save_interval=0)
+    ckpt = in_process(demo_shards, tmp_path / "ac", max_steps=2, save_interval=0, activation_checkpointing="true")
+    assert ckpt.policy.decoder.gradient_checkpointing
+    for a, b in zip(losses(tmp_path / "plain"), losses(tmp_path / "ac")):
+        assert abs(a - b) <= 1e-6 * abs(a)
+    assert plain.step == ckpt.step == 2

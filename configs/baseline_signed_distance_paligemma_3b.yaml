@@ -11,3 +11,13 @@ model:
   chunk_len: 6                     # C=6 action steps per training example
   inference_chunk_len: 4           # policy runs every 4 steps and executes a 4-step chunk
 seed: 7
+# Training recipe of the paper (Appendix "Training specification"); launch with torchrun
+optimizer:
+  type: adamw                      # adamw | adafactor | apollo | apollo-mini (--optimizer.type)
+  lr: 2.0e-5
+  weight_decay: 0.1
+  warmup_ratio: 0.03               # cosine schedule with linear warmup
+  max_grad_norm: 1.0
+global_batch_size: 128             # over all GPUs and gradient accumulation
+per_device_batch_size: 4
+precision: auto                    # bf16 params + fp32 reduce on CUDA

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from prismatic_cab.conf import ExperimentConfig, load_experiment_config, parse_cli
+from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.models import get_policy
 
 CONFIGS = sorted((Path(__file__).parents[1] / "configs").glob("*.yaml"))
@@ -22,13 +23,16 @@ def test_the_required_configs_exist():
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_every_config_parses_to_its_variant(path):
-    cfg = load_experiment_config(ExperimentConfig, path)
+    cfg = load_experiment_config(TrainConfig, path)
     kind = next(v for k, v in EXPECTED_HEADS.items() if k in path.stem)
     assert cfg.model.completion.head_id == kind
     assert cfg.model.backbone.backbone_id == ("paligemma-tiny" if "tiny" in path.stem else "paligemma-3b-pt-224")
     if kind == "bpt":
         assert cfg.model.completion.how_on == ("how_off" not in path.stem)
     assert cfg.model.num_frames == 4 and cfg.model.chunk_len == 6
+    if "paligemma_3b" in path.stem:  # the paper's recipe
+        assert (cfg.optimizer.lr, cfg.optimizer.weight_decay, cfg.global_batch_size) == (2e-5, 0.1, 128)
+        assert (cfg.optimizer.warmup_ratio, cfg.optimizer.max_grad_norm) == (0.03, 1.0)
 
 
 @pytest.mark.parametrize("path", [p for p in CONFIGS if "tiny" in p.stem], ids=lambda p: p.stem)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from prismatic_cab.conf import ExperimentConfig, PaliGemma3BConfig, load_experiment_config
+from prismatic_cab.conf import PaliGemma3BConfig, load_experiment_config
 from prismatic_cab.models import get_policy
 from prismatic_cab.models.backbone import build_paligemma, paligemma_hf_config
 
@@ -76,7 +76,7 @@ def test_pretrained_checkpoint_loads_from_a_local_folder(tmp_path):
 
 
 def test_meta_build_allocates_nothing():
-    cfg = load_experiment_config(ExperimentConfig, ROOT / "configs" / "cab_paligemma_3b.yaml")
+    cfg = load_experiment_config(InspectConfig, ROOT / "configs" / "cab_paligemma_3b.yaml")
     policy = get_policy(cfg.model, device="meta")
     assert all(p.is_meta for p in policy.parameters())
     hf = paligemma_hf_config(cfg.model.backbone)
@@ -97,7 +97,7 @@ def test_memory_plan_comes_from_the_optimizers_own_state():
     per_rank = adamw2["memory"]["per_rank"]
     assert 0.5 <= per_rank["optimizer_state"] / (8 * trainable) <= 0.5 + 1e-3  # sharded in two
     assert per_rank["grads"] == per_rank["optimizer_state"] // 2
-    policy = get_policy(load_experiment_config(ExperimentConfig, path).model, device="meta")
+    policy = get_policy(load_experiment_config(InspectConfig, path).model, device="meta")
     expected = sum(4 * (p.shape[0] + p.shape[1]) if p.dim() == 2 else 4 * p.numel()
                    for p in policy.parameters() if p.requires_grad)
     assert plan("adafactor", 1)["memory"]["optimizer_state_total"] == expected  # factored statistics

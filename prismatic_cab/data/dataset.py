@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +60,7 @@ class CropDataset(torch.utils.data.Dataset):
             rows.append(np.stack([np.full_like(ts, s), ts], 1))
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
         self._files: dict[str, object] = {}
+        self._tables: dict[int, np.ndarray] = {}
         self._pid = os.getpid()
 
     def __len__(self) -> int:
@@ -78,6 +80,15 @@ class CropDataset(torch.utils.data.Dataset):
             raise ShardError(f"{self.root / seg['shard']}: sample {seg['key']}: {member} is truncated")
         return data
 
+    def _actions(self, s: int, seg: dict) -> np.ndarray:
+        """The segment's (n, 3) action table, cached: consecutive examples share segments."""
+        table = self._tables.get(s)
+        if table is None:
+            if len(self._tables) >= 256:
+                self._tables.pop(next(iter(self._tables)))
+            table = self._tables[s] = load_npy(self._read(seg, "actions.npy"))
+        return table
+
     def __getitem__(self, index: int) -> dict:
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
@@ -87,7 +98,7 @@ class CropDataset(torch.utils.data.Dataset):
             lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
             frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],
                                                       offsets[i - meta["start"] + 1])) for i in lines])
-            table = load_npy(self._read(seg, "actions.npy"))
+            table = self._actions(s, seg)
         except ShardError:
             raise
         except Exception as err:  # PIL / numpy decoding errors
@@ -97,7 +108,7 @@ class CropDataset(torch.utils.data.Dataset):
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
         offsets_d = steps - meta["t_star"]
         task = get_task(meta["task"])
-        choice = np.random.default_rng([self.seed, s, t]).integers(len(task.instructions))
+        choice = zlib.crc32(f"{self.seed}/{s}/{t}".encode()) % len(task.instructions)
         return {
             "frames": frames,
             "text_ids": self.tokenizer.encode_instruction(task.instructions[choice], self.max_text_len),

@@ -41,15 +41,19 @@ def test_interfaces_match_minestudio():
         assert key in info
     out = env.step({**{k: 0 for k in ENV_BUTTON_KEYS}, "camera": np.array([1.0, -3.0])})
     assert len(out) == 5 and out[1] == 0.0 and out[2] is False
-    assert TokenizerRoundTrip.check(env)
 
 
-class TokenizerRoundTrip:
-    @staticmethod
-    def check(env) -> bool:  # decoded tokens are valid env actions
-        tok = ActionTokenizer()
-        env.step(tok.decode(*tok.encode({"forward": 1, "camera": np.array([0.0, 2.0])})))
-        return True
+def test_decoded_policy_tokens_drive_the_env():
+    env = make_env("mine:oak_log", seed=0, render_size=(64, 64))
+    tok = ActionTokenizer()
+    action = tok.decode(*tok.encode({"forward": 1, "camera": np.array([0.0, 7.0])}))
+    yaw, pos = env.player.yaw, (env.player.x, env.player.z)
+    env.step(action)
+    assert env.player.yaw == pytest.approx((yaw + action["camera"][1]) % 360)
+    assert action["camera"][1] == pytest.approx(7.244, abs=1e-3)  # the mu-law bin centre
+    rad = np.radians(env.player.yaw)
+    step = (0.12 * np.cos(rad), 0.12 * np.sin(rad))  # walking speed along the new heading
+    assert np.hypot(env.player.x - pos[0], env.player.z - pos[1]) == pytest.approx(np.hypot(*step), abs=1e-9)
 
 
 def test_same_seed_and_actions_give_identical_frames_and_infos():

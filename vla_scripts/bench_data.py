@@ -9,14 +9,16 @@ and raw decoding of the stored JPEG frames (the loader's limit, F frames per sam
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from prismatic_cab.conf.data import BuildShardsConfig
+from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.data.collate import Collator
 from prismatic_cab.data.dataset import CropDataset, load_manifest
 from prismatic_cab.data.loader import ShardLoader
@@ -24,14 +26,18 @@ from prismatic_cab.data.shards.builder import build_shards
 from prismatic_cab.data.shards.format import decode_jpeg
 from prismatic_cab.data.vpt.video import decode_frames
 from prismatic_cab.models.text import ByteTokenizer
+from prismatic_cab.util.cli import run_cli
 
 
-def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--recordings", required=True)
-    parser.add_argument("--samples", type=int, default=400)
-    parser.add_argument("--batch_size", type=int, default=8)
-    args = parser.parse_args(argv)
+@dataclass
+class BenchDataConfig:
+    recordings: str = "runs/demo/recordings"  # a folder of VPT-format recordings
+    samples: int = 400
+    batch_size: int = 8
+
+
+def main(argv: Sequence[str]) -> dict:
+    args = parse_cli(BenchDataConfig, argv)
     root = Path(args.recordings)
     videos = sorted(root.rglob("*.mp4"))
     start = time.perf_counter()
@@ -75,4 +81,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

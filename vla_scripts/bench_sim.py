@@ -7,21 +7,27 @@ Single process (one core's worth of work). Last line JSON.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.sim import make_env, make_expert
 from prismatic_cab.sim.recorder import record_episode
+from prismatic_cab.util.cli import run_cli
 
 
-def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--episodes", type=int, default=4)
-    args = parser.parse_args(argv)
+@dataclass
+class BenchSimConfig:
+    steps: int = 2000                    # env steps per task at 224x224
+    episodes: int = 4                    # recorded expert episodes (<= 4)
+
+
+def main(argv: Sequence[str]) -> dict:
+    args = parse_cli(BenchSimConfig, argv)
     result = {}
     for task in ("mine:oak_log", "combat:cow", "craft:crafting_table"):
         env = make_env(task, seed=0, render_size=(224, 224), max_steps=10**9)
@@ -45,4 +51,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

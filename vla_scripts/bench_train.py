@@ -10,11 +10,12 @@ their ratio (last line JSON).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -23,21 +24,25 @@ from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.training.strategy import FSDPStrategy
+from prismatic_cab.util.cli import run_cli
 
 HERE = Path(__file__).resolve().parent
 
 
-def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data_root", required=True)
-    parser.add_argument("--steps", type=int, default=20)
-    parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--per_device_batch_size", type=int, default=4)
-    parser.add_argument("--config_path", default=str(HERE.parent / "configs" / "cab_tiny.yaml"))
-    args = parser.parse_args(argv)
+@dataclass
+class BenchTrainConfig:
+    data_root: str = "runs/demo/shards"  # a build_shards output
+    steps: int = 20                      # timed steps of each loop
+    warmup: int = 3
+    per_device_batch_size: int = 4
+    model_config: str = str(HERE.parent / "configs" / "cab_tiny.yaml")
+
+
+def main(argv: Sequence[str]) -> dict:
+    args = parse_cli(BenchTrainConfig, argv)
     total = args.steps + args.warmup
     with tempfile.TemporaryDirectory() as run_dir:
-        cfg = parse_cli(TrainConfig, ["--config_path", args.config_path, "--data_root", args.data_root,
+        cfg = parse_cli(TrainConfig, ["--config_path", args.model_config, "--data_root", args.data_root,
                                       "--run_dir", run_dir, "--max_steps", str(2 * total),
                                       "--global_batch_size", str(args.per_device_batch_size),
                                       "--per_device_batch_size", str(args.per_device_batch_size),
@@ -77,4 +82,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

@@ -1,19 +1,22 @@
 """Success rate of every testbed expert within the episode horizon (the >= 90% check).
 
-    python vla_scripts/eval_experts.py [--seeds 50] [--tasks mine:oak_log combat:cow ...]
+    python vla_scripts/eval_experts.py [--seeds 50] [--tasks '[mine:oak_log, combat:cow]']
 
 Prints one line per task and a JSON summary last.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.sim import TASKS, make_env, make_expert
+from prismatic_cab.util.cli import run_cli
 
 
 def success(task: str, seed: int, horizon: int) -> int | None:
@@ -26,12 +29,15 @@ def success(task: str, seed: int, horizon: int) -> int | None:
     return None
 
 
-def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=50)
-    parser.add_argument("--horizon", type=int, default=600)
-    parser.add_argument("--tasks", nargs="*", default=list(TASKS))
-    args = parser.parse_args(argv)
+@dataclass
+class EvalExpertsConfig:
+    seeds: int = 50                      # episodes per task (seeds 10000..)
+    horizon: int = 600
+    tasks: list[str] = field(default_factory=lambda: list(TASKS))
+
+
+def main(argv: Sequence[str]) -> dict:
+    args = parse_cli(EvalExpertsConfig, argv)
     report = {}
     for task in args.tasks:
         times = [success(task, 10_000 + s, args.horizon) for s in range(args.seeds)]
@@ -44,4 +50,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

@@ -1,6 +1,6 @@
 """The main job on the embedded default: demo recordings -> build_shards -> 2-rank torchrun training -> export.
 
-    python vla_scripts/run_demo.py [--out runs/demo] [--nproc 2] [--max_steps 40]
+    python vla_scripts/run_demo.py [--out runs/demo] [--nproc 2] [--max_steps 150]
 
 Every stage is the real entrypoint (run as a subprocess), so this is exactly what a user runs by
 hand. Prints where the results are; the last line is a JSON summary.
@@ -8,12 +8,16 @@ hand. Prints where the results are; the last line is a JSON summary.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.util.cli import run_cli
 
 HERE = Path(__file__).resolve().parent
 
@@ -29,14 +33,17 @@ def stage(name: str, cmd: list[str]) -> dict:
     return json.loads(last)
 
 
-def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="runs/demo")
-    parser.add_argument("--nproc", type=int, default=2)
-    parser.add_argument("--max_steps", type=int, default=150)
-    parser.add_argument("--episodes_per_task", type=int, default=8)
-    parser.add_argument("--config_path", default=str(HERE.parent / "configs" / "cab_tiny.yaml"))
-    args = parser.parse_args(argv)
+@dataclass
+class DemoConfig:
+    out: str = "runs/demo"               # recordings/, shards/, train/, export/ go here
+    nproc: int = 2                       # torchrun ranks
+    max_steps: int = 150
+    episodes_per_task: int = 8
+    model_config: str = str(HERE.parent / "configs" / "cab_tiny.yaml")  # the experiment config to train
+
+
+def main(argv: Sequence[str]) -> dict:
+    args = parse_cli(DemoConfig, argv)
     out = Path(args.out)
     py = sys.executable
     start = time.perf_counter()
@@ -47,7 +54,7 @@ def main(argv: list[str]) -> dict:
     run_dir = out / "train"
     resume = ["--resume", "true"] if (run_dir / "checkpoints" / "latest").exists() else []
     train = stage("train", [py, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={args.nproc}",
-                            str(HERE / "train.py"), "--config_path", args.config_path,
+                            str(HERE / "train.py"), "--config_path", args.model_config,
                             "--data_root", str(out / "shards"),
                             "--run_dir", str(run_dir), "--max_steps", str(args.max_steps), "--global_batch_size", "8",
                             "--per_device_batch_size", "2", "--save_interval", str(max(1, args.max_steps // 2)),
@@ -66,4 +73,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

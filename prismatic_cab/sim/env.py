@@ -28,7 +28,7 @@ from prismatic_cab.sim import gui as G
 from prismatic_cab.sim.items import BLOCKS, TOOL_TIER
 from prismatic_cab.sim.render import Renderer
 from prismatic_cab.sim.tasks import resolve
-from prismatic_cab.sim.world import REACH, DroppedItem, cast, free, generate
+from prismatic_cab.sim.world import REACH, DroppedItem, angle_to, cast, free, generate
 
 STAT_TYPES = ("mine_block", "craft_item", "kill_entity", "pickup", "use_item")
 COUNTS_PER_DEGREE = 1 / 0.15
@@ -166,8 +166,6 @@ class MinecraftLikeEnv(gym.Env):
         return None, hit[0] if hit else None
 
     def _angle_to(self, x: float, z: float) -> float:
-        from prismatic_cab.sim.world import angle_to
-
         return angle_to(self.player.x, self.player.z, self.player.yaw, x, z)
 
     def _tool_tier(self) -> int:

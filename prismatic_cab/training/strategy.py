@@ -138,10 +138,10 @@ class TrainingStrategy:
             _, _, batch = self.loader.next_microbatch()
             wait += self.loader.last_wait_s
             batches.append(batch.to(ctx.device))
-        counts = torch.stack([sum(policy.target_count(b) for b in batches).float(),
-                              sum(float(self.sequence_tokens(b)) for b in batches) * torch.ones(())])
-        counts = counts.to(ctx.device)
-        dist.all_reduce(counts)
+        local_targets = torch.stack([policy.target_count(b).float() for b in batches]).sum()
+        local_tokens = float(sum(self.sequence_tokens(b) for b in batches))
+        counts = torch.stack([local_targets, torch.tensor(local_tokens)]).to(ctx.device)
+        dist.all_reduce(counts)  # the step's global number of targets (loss denominator) and tokens
         total_targets, total_tokens = counts[0], float(counts[1])
         sums: dict[str, torch.Tensor] = {}
         for i, batch in enumerate(batches):

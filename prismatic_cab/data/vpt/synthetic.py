@@ -1,6 +1,6 @@
 """Small synthetic recordings in the exact VPT format, with known events and the format's quirks.
 
-For tests and as a stand-in demo source until the embedded testbed records real episodes. Frames
+For tests that need the format's quirks on demand (the demo records real testbed episodes). Frames
 are cheap procedural images (a horizon and a block that move with the camera, a grey panel while
 a GUI is open); actions are random but human-ish; counters are cumulative, may start non-zero
 and increase at known lines. Optional quirks: attack stuck from line 0, a scroll-wheel hotbar

@@ -28,10 +28,14 @@ def parameter_counts(policy: CaBPolicy) -> dict[str, object]:
     return {"total": total, "trainable": trainable, "frozen": total - trainable, "by_module": by_module}
 
 
+def image_tokens_per_frame(policy: CaBPolicy) -> int:
+    vision = policy.vlm.config.vision_config
+    return (vision.image_size // vision.patch_size) ** 2
+
+
 def sequence_counts(policy: CaBPolicy) -> dict[str, int]:
     """Token counts of the prefix (frames + instruction) and the suffix (START + 3 tokens per step)."""
-    vision = policy.vlm.config.vision_config
-    per_frame = (vision.image_size // vision.patch_size) ** 2
+    per_frame = image_tokens_per_frame(policy)
     image = per_frame * policy.cfg.num_frames
     train_suffix = policy.layout(policy.cfg.chunk_len).length
     infer_suffix = policy.layout(policy.cfg.inference_chunk_len).length

@@ -24,7 +24,7 @@ from prismatic_cab.data.collate import Collator
 from prismatic_cab.data.dataset import CropDataset
 from prismatic_cab.data.loader import ShardLoader
 from prismatic_cab.models import get_policy, get_text_tokenizer
-from prismatic_cab.models.accounting import flops_per_token
+from prismatic_cab.models.accounting import flops_per_token, image_tokens_per_frame
 from prismatic_cab.overwatch import get_overwatch
 from prismatic_cab.training.checkpoint import CheckpointError, CheckpointManager, check_compatible, read_train_state
 from prismatic_cab.training.distributed import DistContext
@@ -40,6 +40,17 @@ log = get_overwatch("train")
 def identity(cfg: TrainConfig) -> dict:
     """What a checkpoint must match to be resumed by this run."""
     return {"model": draccus.encode(cfg.model), "optimizer_type": cfg.optimizer.optimizer_id}
+
+
+def global_totals(step_parts: list, device) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+    """Per-part loss sums, target counts and extras of a step, summed over micro-batches and all ranks."""
+    names = {"sums": sorted(step_parts[0].sums), "counts": sorted(step_parts[0].counts),
+             "extras": sorted(step_parts[0].extras)}
+    flat = torch.stack([sum(getattr(parts, kind)[n].detach().float() for parts in step_parts)
+                        for kind, keys in names.items() for n in keys]).to(device)
+    dist.all_reduce(flat)
+    values = iter(flat.tolist())
+    return tuple({n: next(values) for n in keys} for keys in names.values())
 
 
 class TrainingStrategy:
@@ -143,44 +154,37 @@ class TrainingStrategy:
         counts = torch.stack([local_targets, torch.tensor(local_tokens)]).to(ctx.device)
         dist.all_reduce(counts)  # the step's global number of targets (loss denominator) and tokens
         total_targets, total_tokens = counts[0], float(counts[1])
-        sums: dict[str, torch.Tensor] = {}
+        step_parts = []
         for i, batch in enumerate(batches):
             with self.micro_step(policy, is_last=i == accumulation - 1):
                 parts = policy.loss(policy(batch), batch)
                 (parts.total_sum() * ctx.world_size / total_targets).backward()
-            for name, value in [*parts.sums.items(), *((f"{k}/count", v) for k, v in parts.counts.items()),
-                                *parts.extras.items()]:
-                sums[name] = sums.get(name, 0.0) + value.detach().float()
+            step_parts.append(parts)
         grad_norm = self.clip_gradients(self.params, self.cfg.optimizer.max_grad_norm)
         lr = self.scheduler.lr
         self.optimizer.step()
         self.scheduler.step()
         self.optimizer.zero_grad(set_to_none=True)
-        names = sorted(sums)
-        reduced = torch.stack([sums[n] for n in names]).to(ctx.device)
-        dist.all_reduce(reduced)
-        totals = dict(zip(names, reduced.tolist()))
+        sums, counts, extras = global_totals(step_parts, ctx.device)
         self.step += 1
         self.tokens_seen += int(total_tokens)
         elapsed = time.perf_counter() - start
-        parts_names = [n for n in names if not n.endswith("/count") and n != "bpt_correct"]
         record = {"step": self.step,
-                  "loss": sum(totals[n] for n in parts_names) / max(float(total_targets), 1.0),
-                  **{f"loss_{n}": totals[n] / max(totals[f"{n}/count"], 1.0) for n in parts_names},
+                  "loss": sum(sums.values()) / max(float(total_targets), 1.0),
+                  **{f"loss_{n}": sums[n] / max(counts[n], 1.0) for n in sums},
                   "lr": lr, "grad_norm": grad_norm,
                   "samples_per_s": self.cfg.global_batch_size / elapsed, "tokens_per_s": total_tokens / elapsed,
                   "data_wait_frac": min(1.0, wait / elapsed), "tokens_seen": self.tokens_seen,
                   "peak_memory_bytes": peak_memory_bytes(ctx.device), "step_time_s": elapsed}
-        if "bpt_correct" in totals:
-            record["bpt_accuracy"] = totals["bpt_correct"] / max(totals["bpt/count"], 1.0)
+        if "bpt_correct" in extras:
+            record["bpt_accuracy"] = extras["bpt_correct"] / max(counts["bpt"], 1.0)
         if self.peak is not None:
             record["mfu"] = self.flops_per_token * total_tokens / elapsed / (self.peak * ctx.world_size)
         return record
 
     def sequence_tokens(self, batch) -> int:
         """Real (non-padding) tokens of a batch: frames' vision tokens + instruction + suffix."""
-        vision = self.policy.vlm.config.vision_config
-        per_frame = (vision.image_size // vision.patch_size) ** 2
+        per_frame = image_tokens_per_frame(self.policy)
         suffix = self.policy.layout(batch.chunk_len).length
         return int(batch.batch_size * (per_frame * batch.frames.shape[1] + suffix) + batch.text_mask.sum())
 

@@ -1,4 +1,8 @@
-"""mp4 decoding with PyAV: frames resized to the model's size, GUI cursor overlaid as VPT does."""
+"""mp4 decoding with PyAV: frames resized to the model's size, GUI cursor overlaid as VPT does.
+
+The resize and the overlay are ``prismatic_cab.data.preprocess``'s, the one path that evaluation
+uses for live frames too.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ from pathlib import Path
 import av
 import numpy as np
 
-from prismatic_cab.data.vpt.cursor import draw_cursor
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.vpt.errors import RecordingError
 
 
@@ -29,12 +33,12 @@ def decode_frames(path: str | Path, size: int = 224, limit: int | None = None, g
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"
             source = (stream.codec_context.width, stream.codec_context.height)
+            prep = FramePreprocessing(size, jpeg_quality=None)  # the builder encodes the JPEGs itself
             for frame in container.decode(stream):
-                image = frame.reformat(width=size, height=size, format="rgb24").to_ndarray()
                 i = len(frames)
-                if gui_open is not None and i < len(gui_open) and gui_open[i]:
-                    draw_cursor(image, cursor_xy[i, 0], cursor_xy[i, 1], source)
-                frames.append(image)
+                gui = gui_open is not None and i < len(gui_open) and bool(gui_open[i])
+                yuv = frame.to_ndarray(format="yuv420p")
+                frames.append(prep.from_yuv(yuv, gui, cursor_xy[i] if gui else (0.0, 0.0), source))
                 if limit is not None and len(frames) >= limit:
                     break
     except (av.error.FFmpegError, OSError) as err:

@@ -8,6 +8,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from prismatic_cab.sim.recorder import record_episode
+from prismatic_cab.sim.seeds import check_seed
 from prismatic_cab.sim.tasks import TASKS
 from prismatic_cab.util.io import atomic_write_json
 
@@ -28,7 +29,7 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     jobs = []
     for task in tasks:
         for k in range(episodes_per_task):
-            episode_seed = seed * 100_003 + k * 7 + sum(map(ord, task))
+            episode_seed = check_seed(seed * 100_003 + k * 7 + sum(map(ord, task)), "train")
             group, target = task.split(":")
             jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}-s{seed}-{k:04d}"))
     if workers > 1:

@@ -30,6 +30,7 @@ from prismatic_cab.training.checkpoint import CheckpointError, CheckpointManager
 from prismatic_cab.training.distributed import DistContext
 from prismatic_cab.training.fsdp import apply_fsdp
 from prismatic_cab.training.metrics import MetricsLog, peak_flops, peak_memory_bytes
+from prismatic_cab.training.nonfinite import check_finite_step
 from prismatic_cab.training.optim.materialize import get_optimizer
 from prismatic_cab.training.optim.schedule import WarmupCosine
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
@@ -42,15 +43,18 @@ def identity(cfg: TrainConfig) -> dict:
     return {"model": draccus.encode(cfg.model), "optimizer_type": cfg.optimizer.optimizer_id}
 
 
-def global_totals(step_parts: list, device) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
-    """Per-part loss sums, target counts and extras of a step, summed over micro-batches and all ranks."""
+def global_totals(step_parts: list, device, grad_norm: torch.Tensor):
+    """Per-part loss sums, target counts and extras of a step, summed over micro-batches and all ranks, and the
+    (already global) gradient norm: one all-reduce and one host transfer for all of them, before the update,
+    so the non-finite check costs no extra synchronisation."""
     names = {"sums": sorted(step_parts[0].sums), "counts": sorted(step_parts[0].counts),
              "extras": sorted(step_parts[0].extras)}
     flat = torch.stack([sum(getattr(parts, kind)[n].detach().float() for parts in step_parts)
                         for kind, keys in names.items() for n in keys]).to(device)
     dist.all_reduce(flat)
-    values = iter(flat.tolist())
-    return tuple({n: next(values) for n in keys} for keys in names.values())
+    values = iter(torch.cat([flat, grad_norm.detach().float().reshape(1).to(device)]).tolist())
+    sums, counts, extras = ({n: next(values) for n in keys} for keys in names.values())
+    return sums, counts, extras, next(values)
 
 
 class TrainingStrategy:
@@ -66,14 +70,15 @@ class TrainingStrategy:
         return contextlib.nullcontext()
 
     # --- shared ----------------------------------------------------------------------------------
-    def clip_gradients(self, params, max_norm: float) -> float:
+    def clip_gradients(self, params, max_norm: float) -> torch.Tensor:
+        """Clip to ``max_norm`` and return the global norm as a tensor (no host sync here)."""
         grads = [p.grad for p in params if p.grad is not None]
         norm = torch.nn.utils.get_total_norm(grads, foreach=False)
         if hasattr(norm, "full_tensor"):  # a DTensor norm: materialise the global value first
             norm = norm.full_tensor()
         if max_norm > 0:
             torch.nn.utils.clip_grads_with_norm_(params, max_norm, norm, foreach=False)
-        return float(norm)
+        return norm
 
     def setup(self) -> None:
         cfg, ctx = self.cfg, self.ctx
@@ -160,12 +165,13 @@ class TrainingStrategy:
                 parts = policy.loss(policy(batch), batch)
                 (parts.total_sum() * ctx.world_size / total_targets).backward()
             step_parts.append(parts)
-        grad_norm = self.clip_gradients(self.params, self.cfg.optimizer.max_grad_norm)
+        norm = self.clip_gradients(self.params, self.cfg.optimizer.max_grad_norm)
+        sums, counts, extras, grad_norm = global_totals(step_parts, ctx.device, norm)
+        check_finite_step(self.step + 1, sums, grad_norm)  # before the update: a NaN step is never applied
         lr = self.scheduler.lr
         self.optimizer.step()
         self.scheduler.step()
         self.optimizer.zero_grad(set_to_none=True)
-        sums, counts, extras = global_totals(step_parts, ctx.device)
         self.step += 1
         self.tokens_seen += int(total_tokens)
         elapsed = time.perf_counter() - start

@@ -9,6 +9,7 @@ temporary name and renamed; the manifest (with the weights' sha256) is written l
 from __future__ import annotations
 
 import hashlib
+import json
 import warnings
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import torch.distributed.checkpoint as dcp
 from safetensors.torch import save_file
 
 from prismatic_cab.conf.training import TrainConfig
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import read_train_state, validate_checkpoint
 from prismatic_cab.util.io import atomic_write_json
@@ -31,6 +33,16 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def training_preprocessing(cfg: TrainConfig) -> FramePreprocessing:
+    """The frame preprocessing the run trained on (from its shard manifest), so evaluation repeats it."""
+    root = Path(cfg.shard_root)
+    manifest = root / "manifest.json"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{manifest}: the training data's manifest is needed to record its frame "
+                                "preprocessing in the export (frame size, JPEG quality)")
+    return FramePreprocessing.from_manifest(json.loads(manifest.read_text()), str(manifest))
 
 
 def trainable_state(policy) -> dict[str, torch.Tensor]:
@@ -56,7 +68,8 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
     tmp = out / ".model.safetensors.tmp"
     save_file(tensors, str(tmp), metadata={"format": EXPORT_FORMAT})
     tmp.replace(weights)
-    atomic_write_json(out / "config.json", {"model": draccus.encode(cfg.model), "format": EXPORT_FORMAT})
+    atomic_write_json(out / "config.json", {"model": draccus.encode(cfg.model), "format": EXPORT_FORMAT,
+                                            "preprocessing": training_preprocessing(cfg).to_json()})
     groups = policy.module_groups()
     manifest = {
         "format": EXPORT_FORMAT,

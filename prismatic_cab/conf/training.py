@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from draccus import ChoiceRegistry
@@ -9,6 +10,10 @@ from draccus import ChoiceRegistry
 from prismatic_cab.conf.data import DataConfig
 from prismatic_cab.conf.experiment import ExperimentConfig
 from prismatic_cab.conf.validation import require, require_choice
+
+
+def _finite(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass
@@ -29,9 +34,16 @@ class OptimizerConfig(ChoiceRegistry):
         return self.get_choice_name(type(self))
 
     def __post_init__(self) -> None:
-        require(self.lr > 0, "optimizer.lr", "a positive number", self.lr)
-        require(self.weight_decay >= 0, "optimizer.weight_decay", "a number >= 0", self.weight_decay)
-        require(0 <= self.warmup_ratio < 1, "optimizer.warmup_ratio", "a fraction in [0, 1)", self.warmup_ratio)
+        require(_finite(self.lr) and self.lr > 0, "optimizer.lr", "a finite number > 0", self.lr)
+        require(_finite(self.weight_decay) and self.weight_decay >= 0, "optimizer.weight_decay",
+                "a finite number >= 0", self.weight_decay)
+        require(len(self.betas) == 2 and all(_finite(b) and 0 <= b < 1 for b in self.betas), "optimizer.betas",
+                "two numbers in [0, 1)", self.betas)
+        require(_finite(self.eps) and self.eps > 0, "optimizer.eps", "a finite number > 0", self.eps)
+        require(_finite(self.warmup_ratio) and 0 <= self.warmup_ratio < 1, "optimizer.warmup_ratio",
+                "a fraction in [0, 1)", self.warmup_ratio)
+        require(_finite(self.max_grad_norm), "optimizer.max_grad_norm", "a finite number (<= 0 disables clipping)",
+                self.max_grad_norm)
 
 
 @OptimizerConfig.register_subclass("adamw")
@@ -46,6 +58,12 @@ class AdafactorConfig(OptimizerConfig):
     beta2_decay: float = -0.8            # torch.optim.Adafactor semantics (relative step min(lr, 1/sqrt(t)))
     eps2: float = 1e-3
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(_finite(self.beta2_decay) and self.beta2_decay <= 0, "optimizer.beta2_decay",
+                "a finite number <= 0 (torch.optim.Adafactor)", self.beta2_decay)
+        require(_finite(self.eps2) and self.eps2 > 0, "optimizer.eps2", "a finite number > 0", self.eps2)
+
 
 @OptimizerConfig.register_subclass("apollo")
 @dataclass
@@ -58,9 +76,11 @@ class ApolloConfig(OptimizerConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require(self.rank >= 1, "optimizer.rank", "an integer >= 1", self.rank)
+        require(isinstance(self.rank, int) and self.rank >= 1, "optimizer.rank", "an integer >= 1", self.rank)
         require_choice(self.scale_type, "optimizer.scale_type", ("channel", "tensor"))
-        require(self.update_proj_gap >= 1, "optimizer.update_proj_gap", "an integer >= 1", self.update_proj_gap)
+        require(_finite(self.scale) and self.scale > 0, "optimizer.scale", "a finite number > 0", self.scale)
+        require(isinstance(self.update_proj_gap, int) and self.update_proj_gap >= 1, "optimizer.update_proj_gap",
+                "an integer >= 1", self.update_proj_gap)
 
     def rank_for(self, shape: tuple[int, int]) -> int:
         return max(1, min(self.rank, min(shape) // 4))
@@ -101,6 +121,8 @@ class TrainConfig(ExperimentConfig):
     save_interval: int = 50              # steps between checkpoints (0: only at the end)
     keep_last: int = 2                   # complete checkpoints kept
     resume: bool = False                 # continue from run_dir's latest complete checkpoint
+    resume_overrides: list[str] = field(default_factory=list)  # training fields a resume may change ('[max_steps]')
+    overwrite: bool = False              # start afresh in a non-empty run_dir (deletes its checkpoints and metrics)
     log_interval: int = 1
 
     device: str = "auto"                 # auto | cpu | cuda
@@ -121,6 +143,8 @@ class TrainConfig(ExperimentConfig):
         require_choice(self.backend, "backend", ("auto", "nccl", "gloo"))
         require_choice(self.precision, "precision", ("auto", "bf16", "fp32"))
         require(self.replicate_degree >= 1, "replicate_degree", "an integer >= 1", self.replicate_degree)
+        require(not (self.resume and self.overwrite), "overwrite", "false with --resume true (resume keeps the run)",
+                self.overwrite)
 
     @property
     def shard_root(self) -> str:

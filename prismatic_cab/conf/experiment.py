@@ -9,6 +9,7 @@ from typing import Sequence, TypeVar
 import draccus
 
 from prismatic_cab.conf.model import ModelConfig
+from prismatic_cab.conf.yaml_check import check_yaml_config
 
 T = TypeVar("T")
 
@@ -24,6 +25,8 @@ def load_experiment_config(config_class: type[T], config_path: str | Path | None
     """Parse a config from a YAML file plus dotted overrides; errors name the file and the field."""
     if config_path is not None and not Path(config_path).is_file():
         raise FileNotFoundError(f"config file not found: {config_path}")
+    if config_path is not None:
+        check_yaml_config(config_class, config_path)
     try:
         return draccus.parse(config_class=config_class, config_path=config_path, args=list(args))
     except (ValueError, draccus.utils.ParsingError) as err:

@@ -15,7 +15,8 @@ from safetensors.torch import load_file
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
-from prismatic_cab.export import export_checkpoint, load_exported_policy
+from prismatic_cab.export.exporter import export_checkpoint
+from prismatic_cab.export.loader import load_exported_policy
 from prismatic_cab.export.exporter import trainable_state
 from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import CheckpointError

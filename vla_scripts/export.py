@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.validation import require
-from prismatic_cab.export import export_checkpoint
+from prismatic_cab.export.exporter import export_checkpoint
 from prismatic_cab.util.cli import run_cli
 
 

@@ -1,6 +1,5 @@
-"""Export of trainable-module weights (safetensors) and the loader the evaluation entrypoint uses."""
+"""Export of trainable-module weights (safetensors) and the loader the evaluation entrypoint uses.
 
-from prismatic_cab.export.exporter import export_checkpoint
-from prismatic_cab.export.loader import load_exported_policy
-
-__all__ = ["export_checkpoint", "load_exported_policy"]
+Import by module: ``prismatic_cab.export.exporter`` (needs the training code, to read checkpoints)
+and ``prismatic_cab.export.loader`` (does not: evaluation imports only this one).
+"""

@@ -8,7 +8,6 @@ temporary name and renamed; the manifest (with the weights' sha256) is written l
 
 from __future__ import annotations
 
-import hashlib
 import json
 import warnings
 from pathlib import Path
@@ -20,20 +19,10 @@ from safetensors.torch import save_file
 
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.data.preprocess import FramePreprocessing
+from prismatic_cab.export.format import EXPORT_FORMAT, sha256_file
 from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import read_train_state, validate_checkpoint
 from prismatic_cab.util.io import atomic_write_json
-
-EXPORT_FORMAT = "prismatic_cab.export/1"
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
 
 def training_preprocessing(cfg: TrainConfig) -> FramePreprocessing:
     """The frame preprocessing the run trained on (from its shard manifest), so evaluation repeats it."""

@@ -13,7 +13,7 @@ import torch
 from safetensors.torch import load_file
 
 from prismatic_cab.conf.model import ModelConfig
-from prismatic_cab.export.exporter import EXPORT_FORMAT, sha256_file
+from prismatic_cab.export.format import EXPORT_FORMAT, sha256_file
 from prismatic_cab.models import get_policy
 
 

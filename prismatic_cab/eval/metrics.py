@@ -46,6 +46,11 @@ def task_group(task: str) -> str:
     return group
 
 
+def _groups_of(tasks: np.ndarray) -> np.ndarray:
+    unique, inverse = np.unique(np.asarray(tasks, dtype=str), return_inverse=True)
+    return np.array([task_group(t) for t in unique], dtype=object)[inverse.reshape(-1)]
+
+
 def window_bounds(t_star: int, length: int, delta: int = DELTA) -> tuple[int, int]:
     """Inclusive [lo, hi] of the tolerance window |t - t*| <= delta, clipped to steps [0, length)."""
     if not 0 <= t_star < length:
@@ -78,7 +83,8 @@ class E1Indicators:
 
     @property
     def groups(self) -> np.ndarray:
-        return np.array([task_group(t) for t in self.tasks], dtype=object)
+        """(N,) group of each episode's task."""
+        return _groups_of(self.tasks)
 
     def outcome_columns(self) -> np.ndarray:
         """(N, 4) float matrix of the TP / FN / FP / TN indicators (what the bootstrap re-sums)."""

@@ -1,0 +1,228 @@
+"""Dev-only calibration of one global switching rule (theta, L) per method, and the frozen ``calibration.json``.
+
+Why an exact search: with switching OFF an episode's E1 outcome depends on theta only through
+two numbers, the maximum of S_t over the whole episode (has_any_trigger iff max >= theta) and,
+for event episodes, the maximum inside the +-Delta window (hit_in_window iff max >= theta). The
+dev F1 is therefore a step function of theta that only changes at those per-episode maxima, so
+every maximum is a candidate and nothing between them can do better. TP(theta) and FP(theta) for
+all candidates come from two sorted arrays and ``searchsorted`` (O(N log N) per L).
+
+Selection (paper appendix "Calibration protocol" + issue section 3): maximise dev Completion-F1;
+ties -> lower dev False Completion -> smaller L -> larger theta. Deterministic: F1 is compared as
+the float 2TP / (2TP + FP + FN), which is bit-identical for equal ratios of integers.
+
+Choices where the paper is silent (written down here):
+- theta candidates are only the per-episode maxima (all inside the dev min-max range of S_t, as
+  the paper asks); "never trigger" is not a candidate, so a bank without events still yields a
+  rule (F1 = 0, the largest maximum: fewest false completions).
+- False Completion of a dev bank without no-event episodes is undefined; for the tie-break it
+  counts as 0 for every candidate (FP = 0 there anyway), so the next keys decide.
+- Every L of the grid must satisfy 1 <= L <= 2 * Delta (the paper's "up to about 2 Delta").
+- ``calibration.json`` also keeps, per method, the best (theta, F1, False Completion) of every L
+  of the grid (``grid``), so the choice can be audited without the dev bank.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from prismatic_cab.eval.metrics import DELTA, e1_from_counts, window_bounds
+from prismatic_cab.eval.switching import SwitchRule, aggregate
+from prismatic_cab.util.io import atomic_write_json
+
+DEFAULT_L_GRID: tuple[int, ...] = (1, 2, 4, 8, 12, 16, 24, 32, 40)
+CALIBRATION_VERSION = 1
+
+
+def validate_L_grid(L_grid: Sequence[int], delta: int = DELTA) -> tuple[int, ...]:
+    grid = tuple(L_grid)
+    if not grid:
+        raise ValueError("the L grid is empty; give at least one window length")
+    for L in grid:
+        if isinstance(L, bool) or not isinstance(L, (int, np.integer)) or not 1 <= L <= 2 * delta:
+            raise ValueError(f"L grid value {L!r} must be an integer in [1, 2*Delta = {2 * delta}]")
+    if len(set(grid)) != len(grid):
+        raise ValueError(f"L grid {list(grid)} has duplicates")
+    return tuple(sorted(int(L) for L in grid))
+
+
+def episode_maxima(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], L: int,
+                   delta: int = DELTA) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode: max S_t over the episode, and max S_t inside the window (-inf for no-event)."""
+    if len(scores) != len(t_stars):
+        raise ValueError(f"{len(scores)} score streams but {len(t_stars)} t* values")
+    whole = np.empty(len(scores))
+    window = np.full(len(scores), -np.inf)
+    for i, (s, t_star) in enumerate(zip(scores, t_stars)):
+        S = aggregate(s, L)
+        if S.size == 0:
+            raise ValueError(f"episode {i} has an empty score stream")
+        whole[i] = S.max()
+        if t_star is not None:
+            lo, hi = window_bounds(int(t_star), S.size, delta)
+            window[i] = S[lo:hi + 1].max()
+    return whole, window
+
+
+def _count_at_least(sorted_values: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    return sorted_values.size - np.searchsorted(sorted_values, thresholds, side="left")
+
+
+def selection_order(f1: np.ndarray, false_completion: np.ndarray, L: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Candidate indices, best first: higher F1, then lower False Completion, smaller L, larger theta."""
+    fc_key = np.nan_to_num(np.asarray(false_completion, dtype=np.float64), nan=0.0)
+    return np.lexsort((-np.asarray(theta, dtype=np.float64), np.asarray(L), fc_key,
+                       -np.asarray(f1, dtype=np.float64)))  # np.lexsort: the last key is the primary one
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The chosen rule, the dev metrics that chose it and the best candidate of every L."""
+
+    rule: SwitchRule
+    dev: dict
+    grid: list[dict]
+
+
+def calibrate(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], kernel: str, *,
+              L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, H: int = 0) -> Calibration:
+    """Exact dev search of (theta, L) for one method's score streams (switching OFF)."""
+    grid = validate_L_grid(L_grid, delta)
+    if not len(scores):
+        raise ValueError("calibration needs at least one dev episode")
+    has_event = np.array([t is not None for t in t_stars], dtype=bool)
+    n_event, n_none = int(has_event.sum()), int((~has_event).sum())
+    cand = {k: [] for k in ("L", "theta", "tp", "fp")}
+    for L in grid:
+        whole, window = episode_maxima(scores, t_stars, L, delta)
+        thetas = np.unique(np.concatenate([whole, window[has_event]]))
+        tp = _count_at_least(np.sort(window[has_event]), thetas)
+        fp = _count_at_least(np.sort(whole[~has_event]), thetas)
+        cand["L"].append(np.full(thetas.size, L))
+        cand["theta"].append(thetas)
+        cand["tp"].append(tp)
+        cand["fp"].append(fp)
+    L_arr, theta, tp, fp = (np.concatenate(cand[k]) for k in ("L", "theta", "tp", "fp"))
+    fn, tn = n_event - tp, n_none - fp
+    rates = e1_from_counts(tp, fn, fp, tn)
+    f1 = rates["f1"]
+    order = selection_order(f1, rates["false_completion"], L_arr, theta)
+    best = int(order[0])
+    rule = SwitchRule(kernel=kernel, theta=float(theta[best]), L=int(L_arr[best]), H=H)
+    dev = {"tp": int(tp[best]), "fn": int(fn[best]), "fp": int(fp[best]), "tn": int(tn[best]),
+           "n_episodes": len(scores), **{k: _json_float(v[best]) for k, v in rates.items()}}
+    per_L = []
+    for L in grid:
+        i = next(int(j) for j in order if L_arr[j] == L)
+        per_L.append({"L": L, "theta": float(theta[i]), "f1": float(f1[i]),
+                      "false_completion": _json_float(rates["false_completion"][i])})
+    return Calibration(rule=rule, dev=dev, grid=per_L)
+
+
+def _json_float(x) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+# ------------------------------------------------------------------------------ calibration.json
+@dataclass(frozen=True)
+class CalibrationEntry:
+    """What ``calibration.json`` keeps for one method."""
+
+    method: str
+    rule: SwitchRule
+    head: str                   # "bpt", "binary", "hazard", "progress", "signed_distance", "score"
+    K: int | None               # BPT window / proximity radius the scores were computed with
+    readout: str | None = None  # BPT readout kernel ("full", ..., "learnable"); None for baselines
+    dev: dict = field(default_factory=dict)
+    grid: list = field(default_factory=list)
+    learnable: dict | None = None  # LearnableReadout.to_json() for the learnable readout
+
+    def to_json(self) -> dict:
+        return {"rule": self.rule.to_json(), "head": self.head, "K": self.K, "readout": self.readout,
+                "dev": self.dev, "grid": self.grid, "learnable": self.learnable}
+
+    @classmethod
+    def from_json(cls, method: str, d: object, source: str) -> CalibrationEntry:
+        where = f"{source}: methods.{method}"
+        if not isinstance(d, dict):
+            raise ValueError(f"{where} must be a JSON object")
+        for key in ("rule", "head", "K"):
+            if key not in d:
+                raise ValueError(f"{where} is missing field {key!r}")
+        if not isinstance(d["head"], str):
+            raise ValueError(f"{where}.head must be a string, got {d['head']!r}")
+        if d["K"] is not None and (isinstance(d["K"], bool) or not isinstance(d["K"], int)):
+            raise ValueError(f"{where}.K must be an integer or null, got {d['K']!r}")
+        rule = SwitchRule.from_json(d["rule"], f"{where}.rule")
+        return cls(method=method, rule=rule, head=d["head"], K=d["K"], readout=d.get("readout"),
+                   dev=d.get("dev") or {}, grid=d.get("grid") or [], learnable=d.get("learnable"))
+
+
+class CalibrationFile:
+    """All methods' frozen rules; written once from dev, read (never rewritten) by test runs."""
+
+    def __init__(self, entries: Mapping[str, CalibrationEntry] | None = None, delta: int = DELTA,
+                 path: str | Path | None = None) -> None:
+        self.entries: dict[str, CalibrationEntry] = dict(entries or {})
+        self.delta = int(delta)
+        self.path = Path(path) if path is not None else None
+
+    def add(self, entry: CalibrationEntry) -> None:
+        if entry.method in self.entries:
+            raise ValueError(f"method {entry.method!r} is calibrated twice")
+        self.entries[entry.method] = entry
+
+    def to_json(self) -> dict:
+        return {"version": CALIBRATION_VERSION, "delta": self.delta,
+                "methods": {m: e.to_json() for m, e in self.entries.items()}}
+
+    def save(self, path: str | Path) -> Path:
+        self.path = atomic_write_json(path, self.to_json())
+        return self.path
+
+    @classmethod
+    def load(cls, path: str | Path) -> CalibrationFile:
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: calibration file not found (run E1 on a dev bank first)") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not valid JSON ({e})") from None
+        if not isinstance(d, dict) or not isinstance(d.get("methods"), dict):
+            raise ValueError(f"{path}: expected an object with a 'methods' mapping")
+        if d.get("version") != CALIBRATION_VERSION:
+            raise ValueError(f"{path}: field 'version' is {d.get('version')!r}, expected {CALIBRATION_VERSION}")
+        delta = d.get("delta")
+        if isinstance(delta, bool) or not isinstance(delta, int) or delta < 0:
+            raise ValueError(f"{path}: field 'delta' must be a non-negative integer, got {delta!r}")
+        entries = {m: CalibrationEntry.from_json(m, e, str(path)) for m, e in d["methods"].items()}
+        return cls(entries, delta=delta, path=path)
+
+    def _where(self) -> str:
+        return str(self.path) if self.path is not None else "<calibration in memory>"
+
+    def entry(self, method: str) -> CalibrationEntry:
+        if method not in self.entries:
+            raise KeyError(f"{self._where()}: field 'methods' has no rule for method {method!r} "
+                           f"(calibrated: {sorted(self.entries)})")
+        return self.entries[method]
+
+    def rule_for(self, method: str, head: str, K: int | None, readout: str | None = None) -> SwitchRule:
+        """The frozen rule of ``method``; refuses one calibrated for another head, K or readout."""
+        e = self.entry(method)
+        checks = [("head", e.head, head), ("K", e.K, K)]
+        if readout is not None:
+            checks.append(("readout", e.readout, readout))
+        for name, saved, wanted in checks:
+            if saved != wanted:
+                raise ValueError(f"{self._where()}: field 'methods.{method}.{name}' is {saved!r} but this run "
+                                 f"has {name} = {wanted!r}; a rule calibrated for another {name} cannot be reused")
+        return e.rule

@@ -101,7 +101,7 @@ def test_bad_action_fields_name_the_line(tmp_path):
     bad = line(hotbar=12)
     with pytest.raises(RecordingError, match=r"rec.jsonl:2: hotbar"):
         jsonl_to_actions([line(), bad], tmp_path / "rec.jsonl")
-    with pytest.raises(RecordingError, match=r":1: bad action fields"):
+    with pytest.raises(RecordingError, match=r":1: mouse\.dx must be a finite number, got .left."):
         jsonl_to_actions([{**line(), "mouse": {"dx": "left"}}], tmp_path / "rec.jsonl")
 
 

@@ -37,6 +37,7 @@ class BuildShardsConfig:
     test_fraction: float = 0.1
     split_seed: int = 0
     stitch_sessions: bool = False        # one episode per VPT session (event baselines from its start)
+    overwrite: bool = False              # delete this builder's files in `output` and rebuild (else resume/refuse)
     crop: CropConfig = field(default_factory=CropConfig)
 
     def __post_init__(self) -> None:

@@ -6,6 +6,12 @@ parallel, one shard per group of recordings. A shard counts as finished only whe
 index both carry final names, so a rerun keeps finished shards and redoes the rest; the manifest
 is rewritten from the shard indexes at the end. Bad recordings are skipped with a reason naming
 the file (``--strict`` fails fast instead).
+
+A rerun only resumes what it started: ``build.json`` records the settings *and* the inputs
+(every recording's name and file sizes), and a rerun whose settings or recordings differ is
+refused naming the first difference, so shards of two inputs are never mixed in one manifest.
+``--overwrite true`` deletes this builder's files in the output (shards, indexes, manifest,
+build.json) and starts again; an output folder that holds anything else is never touched.
 """
 
 from __future__ import annotations
@@ -47,6 +53,71 @@ def build_settings(cfg: BuildShardsConfig) -> dict:
             "recordings_per_shard")
     return {"version": MANIFEST_VERSION, **{k: getattr(cfg, k) for k in keep}, "crop": asdict(cfg.crop),
             "tasks": sorted(t.task_id for t in resolve_tasks(cfg.tasks))}
+
+
+def input_fingerprint(root: Path, recordings: list[str]) -> dict[str, list[int]]:
+    """Recording name -> [jsonl bytes, mp4 bytes (-1 if missing)]: what a resumed build must find again."""
+    out = {}
+    for r in recordings:
+        jsonl, mp4 = recording_paths(root, r)
+        out[r] = [jsonl.stat().st_size, mp4.stat().st_size if mp4.is_file() else -1]
+    return out
+
+
+def _first_difference(old: object, new: object, prefix: str) -> str | None:
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=str):
+            diff = _first_difference(old.get(key), new.get(key), f"{prefix}.{key}" if prefix else str(key))
+            if diff:
+                return diff
+        return None
+    return None if old == new else f"{prefix} is {old!r} in the existing build, {new!r} now"
+
+
+def _input_difference(old: dict[str, list[int]], new: dict[str, list[int]]) -> str | None:
+    removed, added = sorted(set(old) - set(new)), sorted(set(new) - set(old))
+    changed = sorted(r for r in set(old) & set(new) if old[r] != new[r])
+    if not (removed or added or changed):
+        return None
+    parts = [f"{len(x)} {what} (e.g. {x[0]!r})" for x, what in ((added, "recordings added"),
+                                                               (removed, "recordings missing"),
+                                                               (changed, "recordings changed size")) if x]
+    return ", ".join(parts)
+
+
+def _is_builder_file(name: str) -> bool:
+    return name in ("manifest.json", "build.json") or (name.startswith("shard-") and name.endswith((".tar", ".json"))) \
+        or (name.startswith(".") and name.endswith(".tmp"))
+
+
+def prepare_output(out: Path, settings: dict, inputs: dict, root: Path, overwrite: bool) -> None:
+    """Refuse an output that is not this build's (other settings, other inputs, foreign files), or clear it."""
+    build_path = out / "build.json"
+    if overwrite:
+        for p in out.iterdir():
+            if p.is_file() and _is_builder_file(p.name):
+                p.unlink()
+    entries = [p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    if not build_path.exists():
+        if entries and not overwrite:
+            raise ValueError(f"{out}: output folder is not empty and has no build.json (not a build_shards output: "
+                             f"{sorted(entries)[:3]}); use an empty --output")
+        atomic_write_json(build_path, {"settings": settings, "input": str(root.resolve()), "recordings": inputs})
+        return
+    try:
+        previous = json.loads(build_path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{build_path}: unreadable ({err}); rebuild with --overwrite true") from None
+    if not isinstance(previous, dict) or "settings" not in previous or "recordings" not in previous:
+        raise ValueError(f"{build_path}: written by an older builder (no input record); rebuild with --overwrite true")
+    diff = _first_difference(previous["settings"], settings, "")
+    if diff:
+        raise ValueError(f"{build_path}: output was built with other settings: {diff}; "
+                         f"use a new --output or --overwrite true")
+    diff = _input_difference(previous["recordings"], inputs)
+    if diff:
+        raise ValueError(f"{build_path}: output was built from other recordings ({previous.get('input')}; now "
+                         f"{root.resolve()}): {diff}; use a new --output or --overwrite true")
 
 
 def _scan_job(args):
@@ -128,17 +199,11 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
     root, out = Path(cfg.input), Path(cfg.output)
     progress = sys.stderr.isatty() if progress is None else progress
     tasks = resolve_tasks(cfg.tasks)
-    out.mkdir(parents=True, exist_ok=True)
-    settings, settings_path = build_settings(cfg), out / "build.json"
-    if settings_path.exists():
-        previous = json.loads(settings_path.read_text())
-        if previous != settings:
-            raise ValueError(f"{settings_path}: output was built with other settings {previous}; "
-                             f"use a new --output (this run: {settings})")
-    else:
-        atomic_write_json(settings_path, settings)
-
+    settings = build_settings(cfg)
     recordings = find_recordings(root)
+    out.mkdir(parents=True, exist_ok=True)
+    prepare_output(out, settings, input_fingerprint(root, recordings), root, cfg.overwrite)
+
     pool = _pool(cfg.workers)
     try:
         jobs = [(str(root), r, [t.task_id for t in tasks], cfg.strict) for r in recordings]

@@ -5,11 +5,18 @@ has the button stripped until it is pressed again), hotbar changes by scroll whe
 set ``hotbar.{n+1}``, camera = [dy, dx] * 0.15 deg as floats (upstream truncates to ints).
 Null actions (nothing pressed, no camera motion) are flagged, never dropped here: dropping is a
 later, configurable choice that cannot shift event times.
+
+Values are checked where they are read, and a bad one is a ``RecordingError`` naming file:line:
+mouse ``dx``/``dy``/``x``/``y`` must be finite numbers (json's ``NaN``/``Infinity`` and strings are
+refused), ``hotbar`` an integer 0..8, ``stats`` counters non-negative integers. Finite but huge
+camera motion is *kept* and clamped by the mu-law quantiser to its outermost bin (+-camera_maxval,
+10 deg per step by default), as VPT's ``ActionTransformer`` does.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,6 +70,22 @@ class RecordingActions:
         return len(self.keys)
 
 
+def _number(container: dict, key: str, where: str, path, line: int) -> float:
+    """``container[key]`` (0 when absent) as a finite float, or a ``RecordingError`` naming the field."""
+    value = container.get(key, 0.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise RecordingError(path, f"{where}.{key} must be a finite number, got {value!r}", line=line)
+    return float(value)
+
+
+def _count(value: object, key: str, path, line: int) -> int:
+    """A cumulative stats counter: a non-negative integer (an integral float is accepted)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value != int(value) or value < 0:
+        raise RecordingError(path, f"stats[{key!r}] must be a non-negative integer, got {value!r}", line=line)
+    return int(value)
+
+
 def jsonl_to_actions(lines: list[dict], path: str | Path = "<jsonl>") -> RecordingActions:
     n = len(lines)
     keys = np.zeros((n, len(ENV_BUTTON_KEYS)), dtype=np.int64)
@@ -88,16 +111,16 @@ def jsonl_to_actions(lines: list[dict], path: str | Path = "<jsonl>") -> Recordi
             for b in buttons:
                 if b in MOUSE_BUTTON_TO_ENV:
                     keys[i, _COL[MOUSE_BUTTON_TO_ENV[b]]] = 1
-            hotbar = int(step["hotbar"])
-            if not 0 <= hotbar <= 8:
-                raise RecordingError(path, f"hotbar must be 0..8, got {hotbar}", line=i)
+            hotbar = step["hotbar"]
+            if isinstance(hotbar, bool) or not isinstance(hotbar, int) or not 0 <= hotbar <= 8:
+                raise RecordingError(path, f"hotbar must be an integer 0..8, got {hotbar!r}", line=i)
             if hotbar != last_hotbar:  # number key or scroll wheel: select the slot the game shows
                 keys[i, _COL[f"hotbar.{hotbar + 1}"]] = 1
             last_hotbar = hotbar
-            camera[i] = (float(mouse.get("dy", 0.0)) * CAMERA_DEGREES_PER_COUNT,
-                         float(mouse.get("dx", 0.0)) * CAMERA_DEGREES_PER_COUNT)
+            camera[i] = (_number(mouse, "dy", "mouse", path, i) * CAMERA_DEGREES_PER_COUNT,
+                         _number(mouse, "dx", "mouse", path, i) * CAMERA_DEGREES_PER_COUNT)
             gui[i] = bool(step["isGuiOpen"])
-            cursor[i] = (float(mouse.get("x", 0.0)), float(mouse.get("y", 0.0)))
+            cursor[i] = (_number(mouse, "x", "mouse", path, i), _number(mouse, "y", "mouse", path, i))
         except RecordingError:
             raise
         except (TypeError, ValueError, KeyError, AttributeError) as err:
@@ -113,5 +136,5 @@ def stat_series(lines: list[dict], stat_key: str, path: str | Path = "<jsonl>") 
         stats = step["stats"]
         if not isinstance(stats, dict):
             raise RecordingError(path, "stats must be an object", line=i)
-        out[i] = int(stats.get(stat_key, 0))
+        out[i] = _count(stats.get(stat_key, 0), stat_key, path, i)
     return out

@@ -88,9 +88,11 @@ class CaBPolicy(nn.Module):
         return torch.cat([image, text], dim=1), segments
 
     # --- training forward ------------------------------------------------------------------------
-    def forward(self, batch: PolicyBatch) -> PolicyOutput:
+    def forward(self, batch: PolicyBatch, prefix: tuple[torch.Tensor, torch.Tensor] | None = None) -> PolicyOutput:
+        """Teacher-forced pass; ``prefix`` = a reused ``embed_prefix(batch...)`` result (evaluation re-reads
+        one prefix with successively drawn BPT tokens)."""
         layout = self.layout(batch.chunk_len)
-        prefix, prefix_segments = self.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
+        prefix, prefix_segments = prefix or self.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
         suffix_ids = layout.token_ids(batch.bpt_ids, batch.button_ids, batch.mouse_ids)
         suffix = self.suffix_embed(layout.segments, suffix_ids).to(prefix.dtype)
         segments = torch.cat([prefix_segments, layout.segments.to(prefix.device).expand(prefix.shape[0], -1)], 1)

@@ -1,0 +1,197 @@
+"""``build_bank``: roll out a behaviour pool with switching OFF for T_max steps per episode and record a bank.
+
+Per task, episode i gets the seed ``episode_seed(split, seed, i)`` (the split's own range, disjoint
+from training data and from the other split) and a behaviour drawn uniformly from the pool by a
+generator seeded with (seed, task, i), so a bank is a pure function of its settings. Pool entries:
+
+- ``expert:EPS`` -- the testbed's scripted expert with behaviour noise EPS (``make_expert(...,
+  noise=EPS)``), the knob that makes failures (no-event episodes) occur;
+- ``export:PATH`` -- a trained policy (the paper's equal mixture over the trained methods), run in
+  closed loop by ``rollout`` with the same schedule as E2, batched.
+
+Every episode runs the full horizon (600 single / 1800 composite) and is written as a VPT
+recording plus a sidecar ``<recording>.episode.json`` once complete; a rerun skips episodes whose
+sidecar exists (resumable), refuses other settings than the ones the folder was started with
+(``bank_settings.json``), and writes ``bank.json`` from the sidecars at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import sys
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from prismatic_cab.data.tasks import get_task
+from prismatic_cab.eval.bank import BANK_FILE, Bank
+from prismatic_cab.eval.envs import TestbedEnv, instruction_of
+from prismatic_cab.sim.seeds import episode_seed
+from prismatic_cab.util.io import atomic_write_json
+
+SETTINGS_FILE = "bank_settings.json"
+LOW_NO_EVENT_RATE = 0.10
+
+
+def parse_behaviour(entry: str) -> tuple[str, str]:
+    """``expert:EPS`` or ``export:PATH`` -> (kind, argument), with a clear error otherwise."""
+    kind, _, arg = str(entry).partition(":")
+    if kind == "expert":
+        try:
+            eps = float(arg)
+        except ValueError:
+            eps = -1.0
+        if not 0.0 <= eps <= 1.0:
+            raise ValueError(f"behaviour {entry!r}: expected expert:EPS with EPS in [0, 1]")
+        return kind, arg
+    if kind == "export":
+        if not (Path(arg) / "model.safetensors").is_file():
+            raise ValueError(f"behaviour {entry!r}: {arg} is not an export folder (no model.safetensors)")
+        return kind, arg
+    raise ValueError(f"behaviour {entry!r}: expected 'expert:EPS' or 'export:PATH'")
+
+
+def plan_bank(split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str], seed: int) -> list[dict]:
+    """The bank's episodes (recording name, task, seed, behaviour) in a fixed order."""
+    if split not in ("dev", "test"):
+        raise ValueError(f"split: expected 'dev' or 'test', got {split!r}")
+    if not behaviours:
+        raise ValueError("behaviour: the pool is empty (give e.g. '[expert:0.2, export:runs/x/export]')")
+    for b in behaviours:
+        parse_behaviour(b)
+    plan = []
+    for task in tasks:
+        get_task(task)
+        group, target = task.split(":")
+        for i in range(episodes_per_task):
+            rng = np.random.default_rng([seed, zlib.crc32(task.encode()), i])
+            behaviour = behaviours[int(rng.integers(len(behaviours)))]
+            plan.append({"recording": f"{split}/{group}-{target}-{i:04d}", "task": task,
+                         "seed": episode_seed(split, seed, i), "behaviour": behaviour})
+    return plan
+
+
+def _sidecar(out: Path, recording: str) -> Path:
+    return out / f"{recording}.episode.json"
+
+
+def _episode_record(job: dict, first_success: list, length: int) -> dict:
+    return {**job, "instruction": instruction_of(job["task"]), "t_star": first_success[0], "length": length}
+
+
+def _expert_job(args) -> dict:
+    out, job = args
+    from prismatic_cab.sim.experts import make_expert
+
+    env = TestbedEnv((job["task"],))
+    env.record_to(out, job["recording"])
+    env.reset(job["seed"])
+    expert = make_expert(env.env, seed=job["seed"], noise=float(job["behaviour"].split(":", 1)[1]))
+    try:
+        for _ in range(env.max_steps):
+            env.step(expert())
+    except BaseException:
+        env.close(keep=False)
+        raise
+    env.close()
+    record = _episode_record(job, env.first_success, env.max_steps)
+    atomic_write_json(_sidecar(Path(out), job["recording"]), record)
+    return record
+
+
+def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, progress: bool) -> None:
+    from prismatic_cab.eval.policy import EvalPolicy
+    from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
+
+    policy = EvalPolicy.load(export)
+    by_key = {j["recording"]: j for j in jobs}
+
+    def make_env(spec):
+        env = TestbedEnv(spec.tasks)
+        env.record_to(out, spec.key)
+        return env
+
+    def done(result, env):
+        env.close()
+        job = by_key[result.spec.key]
+        atomic_write_json(_sidecar(out, job["recording"]), _episode_record(job, result.first_success, result.length))
+
+    specs = [EpisodeSpec(j["recording"], (j["task"],), j["seed"]) for j in jobs]
+    run_episodes(policy, specs, make_env, switching="off", stride=stride, batch_size=batch_size,
+                 seed=jobs[0]["seed"] if jobs else 0, on_done=done, progress=progress)
+
+
+def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str],
+               seed: int = 0, workers: int = 1, stride: int = 4, batch_size: int = 8,
+               progress: bool | None = None) -> dict:
+    """Build (or resume) a bank in ``out``; returns its summary (event rates per task and group)."""
+    out = Path(out)
+    progress = sys.stderr.isatty() if progress is None else progress
+    settings = {"split": split, "tasks": list(tasks), "episodes_per_task": episodes_per_task,
+                "behaviour": list(behaviours), "seed": seed, "stride": stride}
+    settings_path = out / SETTINGS_FILE
+    if settings_path.is_file():
+        before = json.loads(settings_path.read_text())
+        changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
+        if changed:
+            raise ValueError(f"{settings_path}: this bank was started with other settings ({', '.join(changed)}: "
+                             f"{[before.get(k) for k in changed]} -> {[settings.get(k) for k in changed]}); "
+                             "use another --out")
+    plan = plan_bank(split, tasks, episodes_per_task, behaviours, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(settings_path, settings)
+    todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
+    experts = [(str(out), j) for j in todo if j["behaviour"].startswith("expert:")]
+    if experts:
+        if workers > 1:
+            with mp.get_context("spawn").Pool(workers) as pool:
+                list(tqdm(pool.imap_unordered(_expert_job, experts), total=len(experts), desc=f"bank {split} experts",
+                          disable=not progress))
+        else:
+            for job in tqdm(experts, desc=f"bank {split} experts", disable=not progress):
+                _expert_job(job)
+    for export in sorted({j["behaviour"] for j in todo if j["behaviour"].startswith("export:")}):
+        jobs = [j for j in todo if j["behaviour"] == export]
+        _export_jobs(out, export.split(":", 1)[1], jobs, stride, batch_size, progress)
+    episodes = [json.loads(_sidecar(out, j["recording"]).read_text()) for j in plan]
+    atomic_write_json(out / BANK_FILE, {"split": split, "settings": settings, "episodes": episodes})
+    bank = Bank.load(out)
+    rates = bank.event_rates()
+    for group in sorted({e.group for e in bank.episodes}):
+        no_event = 1.0 - rates[group]["event_rate"]
+        if no_event < LOW_NO_EVENT_RATE:
+            warnings.warn(f"bank {out}: group {group} has {no_event:.0%} no-event episodes (< "
+                          f"{LOW_NO_EVENT_RATE:.0%}): False Completion rests on few episodes; raise the "
+                          "experts' noise or add weaker behaviours", stacklevel=2)
+    return {"out": str(out), "split": split, "episodes": len(episodes), "event_rates": rates}
+
+
+def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
+    """Make a folder of VPT recordings (e.g. real contractor data) a bank: t* from each task's stat counter.
+
+    Every recording is taken once per task in ``tasks``, with switching OFF by construction (they
+    are fixed trajectories); its first success is the first line whose stat exceeds its value on
+    the first line, as the shard builder finds events.
+    """
+    from prismatic_cab.data.shards.scan import find_recordings
+    from prismatic_cab.data.vpt import read_jsonl
+    from prismatic_cab.data.vpt.jsonl import stat_series
+
+    root = Path(root)
+    episodes = []
+    for recording in find_recordings(root):
+        lines = read_jsonl(root / f"{recording}.jsonl")
+        for task in tasks:
+            series = stat_series(lines, get_task(task).stat_key, root / f"{recording}.jsonl")
+            above = np.nonzero(series > series[0])[0]
+            episodes.append({"recording": recording, "task": task, "instruction": instruction_of(task),
+                             "seed": None, "behaviour": "recording",
+                             "t_star": int(above[0]) if len(above) else None, "length": len(lines)})
+    atomic_write_json(root / BANK_FILE, {"split": split, "episodes": episodes})
+    return {"out": str(root), "episodes": len(episodes)}
+
+

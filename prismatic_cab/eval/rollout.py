@@ -1,0 +1,167 @@
+"""Closed loop: many environments stepped together with one batched policy call per query, and a switch rule.
+
+The schedule is ``scoring``'s: a query every ``stride`` steps with the F frames ending there; the
+chunk's actions are executed open-loop and its completion readouts are the scores of those
+steps. Switching (the active sub-instruction):
+
+- ``off``: never (single tasks; banks are rolled out with switching OFF);
+- ``fs`` (fixed schedule): the horizon split uniformly, sub-instruction k starts at step
+  floor(k * T_max / n);
+- ``cd`` (completion-driven): the calibrated CaB-When wrapper (``switching.Switcher``) reads the
+  score of every step. A trigger inside an open-loop chunk switches at once: the rest of the chunk
+  is dropped and the policy is queried again at that step with the new instruction (the score of
+  that new readout belongs to the switch step, which the restarted window does not count).
+
+A switch also happens under ``fs`` mid-chunk the same way. Actions are sampled from the policy
+(temperature 1) with one seeded generator per batch of episodes, or taken greedily; episodes run
+in fixed groups of ``batch_size`` in the order given, so a rerun of the same group is identical.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from prismatic_cab.eval.envs import EvalEnv, Frame, instruction_of
+from prismatic_cab.eval.policy import EvalPolicy
+from prismatic_cab.eval.switching import Switcher, SwitchRule
+
+SWITCHING_MODES = ("off", "fs", "cd")
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    key: str                     # unique name of the episode (resume + results)
+    tasks: tuple[str, ...]
+    seed: int
+
+
+@dataclass
+class EpisodeResult:
+    spec: EpisodeSpec
+    first_success: list[int | None]
+    switch_steps: list[int]
+    scores: list[float]
+    length: int
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return all(t is not None for t in self.first_success)
+
+    @property
+    def switch_step(self) -> int | None:
+        return self.switch_steps[0] if self.switch_steps else None
+
+
+class _Running:
+    """One environment's state between steps."""
+
+    def __init__(self, spec: EpisodeSpec, env: EvalEnv, policy: EvalPolicy, frame: Frame, switching: str,
+                 rule: SwitchRule | None) -> None:
+        self.spec, self.env, self.policy = spec, env, policy
+        self.history = [self._prep(frame)]
+        self.pending: list[tuple[dict, float]] = []
+        self.action: dict = {}
+        self.scores: list[float] = []
+        self.switch_steps: list[int] = []
+        self.switcher = Switcher(rule, len(spec.tasks)) if switching == "cd" else None
+        n = len(spec.tasks)
+        self.fs_steps = {env.max_steps * k // n for k in range(1, n)} if switching == "fs" else set()
+
+    def _prep(self, frame: Frame) -> np.ndarray:
+        return self.policy.preprocessing.from_render(frame.rgb, frame.gui_open, frame.cursor_xy)
+
+    @property
+    def instruction(self) -> str:
+        return instruction_of(self.spec.tasks[self.env.active])
+
+    def observe(self, frame: Frame) -> None:
+        self.history.append(self._prep(frame))
+        if len(self.history) > self.policy.num_frames:
+            self.history.pop(0)
+
+
+def _chunk_scores(policy: EvalPolicy, prediction, readout: str, learnable) -> np.ndarray:
+    if not policy.is_bpt:
+        return prediction.completion_score.double().cpu().numpy()
+    posterior = prediction.completion.double().cpu().numpy()
+    if readout == "learnable":
+        if learnable is None:
+            raise ValueError("switching on the learnable readout needs the readout fit on the dev bank")
+        return np.stack([learnable(p) for p in posterior])
+    return policy.policy.completion_head.vocab.score(posterior, readout)
+
+
+def _query(policy: EvalPolicy, running: list[_Running], stride: int, greedy: bool, generator, readout: str,
+           learnable) -> None:
+    frames = torch.as_tensor(np.stack([policy.stack_frames(r.history) for r in running])).to(policy.device)
+    ids, mask = policy.encode_instructions([r.instruction for r in running])
+    pred = policy.policy.predict(frames, ids, mask, chunk_len=stride, greedy=greedy, generator=generator)
+    scores = _chunk_scores(policy, pred, readout, learnable)
+    buttons, mice = pred.button_ids.cpu().numpy(), pred.mouse_ids.cpu().numpy()
+    decode = policy.policy.action_tokenizer.decode
+    for i, r in enumerate(running):
+        r.pending = [(decode(int(buttons[i, j]), int(mice[i, j])), float(scores[i, j])) for j in range(stride)]
+
+
+@torch.no_grad()
+def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callable[[EpisodeSpec], EvalEnv], *,
+                 switching: str = "off", rule: SwitchRule | None = None, stride: int = 4, greedy: bool = False,
+                 seed: int = 0, batch_size: int = 8, learnable=None,
+                 on_done: Callable[[EpisodeResult, EvalEnv], None] | None = None,
+                 progress: bool = False) -> tuple[list[EpisodeResult], dict]:
+    """Roll every spec out to its horizon; ``on_done`` sees each result as soon as its group ends."""
+    if switching not in SWITCHING_MODES:
+        raise ValueError(f"switching: expected one of {list(SWITCHING_MODES)}, got {switching!r}")
+    if switching == "cd" and rule is None:
+        raise ValueError("switching 'cd' needs a calibrated rule (calibration.json)")
+    readout = rule.kernel if rule is not None else "full"
+    results, env_steps, start = [], 0, time.perf_counter()
+    bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
+    for lo in range(0, len(specs), batch_size):
+        group = specs[lo: lo + batch_size]
+        generator = torch.Generator(device=policy.device).manual_seed(int(seed) * 1_000_003 + group[0].seed)
+        running = []
+        for spec in group:
+            env = make_env(spec)
+            running.append(_Running(spec, env, policy, env.reset(spec.seed), switching, rule))
+        horizon = max(r.env.max_steps for r in running)
+        for t in range(horizon):
+            live = [r for r in running if t < r.env.max_steps]
+            need = [r for r in live if not r.pending]
+            if need:
+                _query(policy, need, stride, greedy, generator, readout, learnable)
+            switched = []
+            for r in live:
+                r.action, score = r.pending.pop(0)
+                r.scores.append(score)
+                fire = r.switcher.update(score) if r.switcher is not None else t in r.fs_steps
+                if fire and r.env.active < len(r.spec.tasks) - 1:
+                    r.env.set_active(r.env.active + 1)
+                    r.switch_steps.append(t)
+                    switched.append(r)
+                elif fire and len(r.spec.tasks) == 1 and not r.switch_steps:
+                    r.switch_steps.append(t)  # single task: the first Complete(t) is its "done" signal
+            if switched:  # re-query at once with the new instruction; its first readout is the switch step's
+                _query(policy, switched, stride, greedy, generator, readout, learnable)
+                for r in switched:
+                    r.action, _ = r.pending.pop(0)
+            for r in live:
+                r.observe(r.env.step(r.action))
+            env_steps += len(live)
+        for r in running:
+            result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores))
+            results.append(result)
+            if on_done is not None:
+                on_done(result, r.env)
+            bar.update(1)
+    bar.close()
+    seconds = time.perf_counter() - start
+    return results, {"env_steps": env_steps, "seconds": round(seconds, 3),
+                     "env_steps_per_s": round(env_steps / max(seconds, 1e-9), 1)}

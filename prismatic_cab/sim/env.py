@@ -7,11 +7,14 @@ Actions are MineStudio "env" dicts (20 binary keys + ``camera`` [pitch, yaw] deg
 
 The paper's phenomena exist by construction:
 - *anticipatory* evidence: mining shows the target block cracking over many steps before the
-  ``mine_block`` event; a mob flashes red and is knocked back before it dies;
+  ``mine_block`` event; a mob flashes red and is knocked back before it dies; a creeper flashes
+  and swells while its fuse burns;
 - *confirmatory* evidence: crafting and smelting change only the GUI/HUD (the inventory and
   hotbar counts) at the event, and a mined block pops an item that is picked up afterwards;
 - *target out of view*: mobs wander and spawn anywhere, including behind the player.
-Death does not end an episode: the inventory drops where the player died and the player respawns
+Hostile mobs hurt the player (zombie/spider melee, skeleton arrows, creeper explosions; see
+``mobs``); the right pickaxe tier is needed for an ore's drop and ``mine_block`` stat (``items``).
+Per-task cues are tabulated in ``tasks``. Death does not end an episode: the inventory drops where the player died and the player respawns
 at the spawn point. Composite episodes track every subtask's first-success step; the caller sets
 the active one. Same seed + same actions -> identical frames and infos.
 """
@@ -25,7 +28,8 @@ import numpy as np
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
 from prismatic_cab.sim import gui as G
-from prismatic_cab.sim.items import BLOCKS, TOOL_TIER
+from prismatic_cab.sim.items import BLOCKS, TOOL_TIER, WEAPON_DAMAGE
+from prismatic_cab.sim.mobs import step_arrows, step_mob
 from prismatic_cab.sim.render import Renderer
 from prismatic_cab.sim.tasks import resolve
 from prismatic_cab.sim.world import REACH, DroppedItem, angle_to, cast, free, generate
@@ -58,6 +62,8 @@ class MinecraftLikeEnv(gym.Env):
         self.rng = np.random.default_rng(self._seed)
         self.grid, self.player, self.mobs, self.spawn = generate(self.spec, self.rng)
         self.items: list[DroppedItem] = []
+        self.arrows = []
+        self.explosions = self.arrow_hits = 0
         self.stats = {k: {} for k in STAT_TYPES}
         self.gui: G.GuiState | None = None
         self.furnaces: dict[tuple[int, int], G.FurnaceState] = {}
@@ -135,7 +141,7 @@ class MinecraftLikeEnv(gym.Env):
         else:
             self.mining = (None, 0)
         if pressed["use"] and target_cell is not None:
-            name = BLOCKS[int(self.grid[target_cell])][0]
+            name = BLOCKS[int(self.grid[target_cell])].name
             if name == "crafting_table":
                 self.gui = G.GuiState("table")
             elif name == "furnace":
@@ -159,7 +165,7 @@ class MinecraftLikeEnv(gym.Env):
             d = math.hypot(mob.x - p.x, mob.z - p.z)
             if d < best_d:
                 off = abs(math.radians(self._angle_to(mob.x, mob.z)))
-                if off < math.atan2(mob.spec[4] / 2 + 0.15, max(d, 0.3)):
+                if off < math.atan2(mob.spec.width / 2 + 0.15, max(d, 0.3)):
                     best, best_d = mob, d
         if best is not None:
             return best, None
@@ -171,24 +177,27 @@ class MinecraftLikeEnv(gym.Env):
     def _tool_tier(self) -> int:
         return max((TOOL_TIER[i] for i in self.player.inventory if i in TOOL_TIER), default=0)
 
+    def _weapon_damage(self) -> int:
+        return max((WEAPON_DAMAGE[i] for i in self.player.inventory if i in WEAPON_DAMAGE), default=1)
+
     def _mine(self, cell: tuple[int, int]) -> None:
-        name, _, hardness, drop, tool = BLOCKS[int(self.grid[cell])]
-        if name == "bedrock":
+        block = BLOCKS[int(self.grid[cell])]
+        if block.name == "bedrock":
             return
         tier = self._tool_tier()
-        rate = 3.0 if tier >= 1 and tool in ("pickaxe", "stone_pickaxe") else 1.0
+        rate = 3.0 if tier >= 1 and block.tier >= 1 else 1.0
         progress = (self.mining[1] if self.mining[0] == cell else 0) + rate
-        if progress < hardness:
+        if progress < block.hardness:
             self.mining = (cell, progress)
             return
         self.grid[cell] = 0
         self.mining = (None, 0)
-        self.stats["mine_block"][name] = self.stats["mine_block"].get(name, 0) + 1
-        if tool is None or (tool == "pickaxe" and tier >= 1) or (tool == "stone_pickaxe" and tier >= 2):
-            self.items.append(DroppedItem(drop, 1, cell[0] + 0.5, cell[1] + 0.5))
+        if tier >= block.tier:  # harvested: drop + stat; a weaker tool only breaks it
+            self.stats["mine_block"][block.name] = self.stats["mine_block"].get(block.name, 0) + 1
+            self.items.append(DroppedItem(block.drop, 1, cell[0] + 0.5, cell[1] + 0.5))
 
     def _hit(self, mob) -> None:
-        damage = 4 if "wooden_sword" in self.player.inventory else 1
+        damage = self._weapon_damage()
         mob.health -= damage
         mob.hurt = 6
         self.attack_cooldown = 6
@@ -198,8 +207,8 @@ class MinecraftLikeEnv(gym.Env):
         if mob.health <= 0:
             self.mobs.remove(mob)
             self.stats["kill_entity"][mob.kind] = self.stats["kill_entity"].get(mob.kind, 0) + 1
-            drop = "beef" if mob.kind == "cow" else mob.spec[2]
-            self.items.append(DroppedItem(drop, 1, mob.x, mob.z))
+            for k, drop in enumerate(mob.spec.drops):
+                self.items.append(DroppedItem(drop, 1, mob.x + 0.15 * k, mob.z))
 
     def _push(self, mob, dx: float, dz: float) -> None:
         if free(self.grid, mob.x + dx, mob.z, 0.3):
@@ -212,8 +221,9 @@ class MinecraftLikeEnv(gym.Env):
         p = self.player
         p.jump = max(0, p.jump - 1)
         self.attack_cooldown = max(0, self.attack_cooldown - 1)
-        for mob in self.mobs:
-            self._mob_step(mob)
+        for mob in list(self.mobs):
+            step_mob(self, mob)
+        step_arrows(self)
         for item in list(self.items):
             item.age += 1
             if item.age > 6 and math.hypot(item.x - p.x, item.z - p.z) < 1.4:
@@ -226,30 +236,6 @@ class MinecraftLikeEnv(gym.Env):
             p.health += 1
         if p.health <= 0:
             self._die()
-
-    def _mob_step(self, mob) -> None:
-        p = self.player
-        mob.hurt = max(0, mob.hurt - 1)
-        mob.attack_cooldown = max(0, mob.attack_cooldown - 1)
-        dist = math.hypot(p.x - mob.x, p.z - mob.z)
-        hostile = mob.spec[6]
-        if hostile and dist < 10:
-            mob.heading = math.degrees(math.atan2(p.z - mob.z, p.x - mob.x))
-            if dist < 1.1 and mob.attack_cooldown == 0:
-                p.health -= 3
-                mob.attack_cooldown = 20
-        elif mob.turn_in <= 0:
-            mob.heading += float(self.rng.uniform(-120, 120))
-            mob.turn_in = int(self.rng.integers(20, 60))
-        mob.turn_in -= 1
-        idle = not hostile and self.rng.random() < 0.3
-        speed = 0.0 if idle or (hostile and dist < 0.9) else mob.spec[1] * (2.0 if mob.hurt else 1.0)
-        rad = math.radians(mob.heading)
-        nx, nz = mob.x + speed * math.cos(rad), mob.z + speed * math.sin(rad)
-        if not free(self.grid, nx, nz, 0.3) or math.hypot(nx - p.x, nz - p.z) < 0.5:
-            mob.turn_in = 0
-        else:
-            mob.x, mob.z = nx, nz
 
     def _die(self) -> None:
         p = self.player
@@ -288,6 +274,7 @@ class MinecraftLikeEnv(gym.Env):
             "cursor": tuple(self.gui.cursor) if self.gui else (640.0, 360.0), "player_pos": (p.x, 1.0, p.z),
             "yaw": p.yaw, "pitch": p.pitch, "hotbar": p.hotbar, "active_task": self.task_ids[self.active],
             "subtask_success": list(self.success_t), "deaths": self.deaths, "t": self.t,
+            "explosions": self.explosions, "arrow_hits": self.arrow_hits,
         })
         info["subtask_success"] = list(self.success_t)
         return info

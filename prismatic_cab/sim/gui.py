@@ -14,7 +14,8 @@ from prismatic_cab.sim.items import FUEL, RECIPES, SMELT_STEPS, SMELTS, Recipe
 
 SCREEN = (1280, 720)
 PANEL = (240, 100, 1040, 620)                # x0, y0, x1, y1
-BUTTON_X, BUTTON_W, BUTTON_H, BUTTON_Y0, BUTTON_DY = 780, 230, 50, 130, 60
+# recipe buttons: a grid of BUTTON_COLS columns, filled row by row, above the inventory display
+BUTTON_X0, BUTTON_Y0, BUTTON_W, BUTTON_H, BUTTON_DX, BUTTON_DY, BUTTON_COLS = 560, 120, 150, 44, 158, 50, 3
 SLOTS = {"input": (400, 170, 480, 250), "fuel": (400, 330, 480, 410), "output": (640, 240, 740, 340)}
 INVENTORY_GRID = (270, 430, 58)              # x0, y0, slot size (9 x 3 display grid)
 
@@ -24,8 +25,9 @@ def recipes_for(screen: str) -> tuple[Recipe, ...]:
 
 
 def button_rect(index: int) -> tuple[int, int, int, int]:
-    y = BUTTON_Y0 + index * BUTTON_DY
-    return BUTTON_X, y, BUTTON_X + BUTTON_W, y + BUTTON_H
+    row, col = divmod(index, BUTTON_COLS)
+    x, y = BUTTON_X0 + col * BUTTON_DX, BUTTON_Y0 + row * BUTTON_DY
+    return x, y, x + BUTTON_W, y + BUTTON_H
 
 
 def inside(rect, x: float, y: float) -> bool:

@@ -15,6 +15,7 @@ import numpy as np
 from prismatic_cab.data.vpt.cursor import draw_cursor
 from prismatic_cab.sim import gui as G
 from prismatic_cab.sim.items import BLOCKS, ITEM_COLORS, MOBS
+from prismatic_cab.sim.mobs import FUSE_STEPS
 from prismatic_cab.sim.textures import DIGIT_MASKS, TEX, block_textures, crack_masks
 from prismatic_cab.sim.world import EYE_HEIGHT
 
@@ -74,7 +75,10 @@ class Renderer:
         layers = [self._hud_layer(env)] + ([self._gui_layer(env)] if env.gui is not None else [])
         for idx, values in layers:
             flat[idx] = values
-        img = np.ascontiguousarray(canvas.view(np.uint8).reshape(self.h, self.w, 4)[..., :3])
+        rgba = canvas.view(np.uint8).reshape(self.h, self.w, 4)
+        img = np.empty((self.h, self.w, 3), np.uint8)
+        for c in range(3):  # per-channel copies are ~5x faster than one strided (h, w, 3) copy
+            img[..., c] = rgba[..., c]
         if env.gui is not None and cursor:
             draw_cursor(img, env.gui.cursor[0], env.gui.cursor[1], source_size=(640, 360))
         return img
@@ -126,7 +130,7 @@ class Renderer:
         level = (np.clip(1.15 - d / MAX_DIST, 0.35, 1.0) * np.where(z_side, 0.8, 1.0) * (_LEVELS - 1)).astype(np.int64)
         mining_cell, progress = env.mining
         if mining_cell is not None:  # cracks on the block being mined: anticipatory evidence
-            hardness = BLOCKS[int(env.grid[mining_cell])][2]
+            hardness = BLOCKS[int(env.grid[mining_cell])].hardness
             stage = min(9, int(progress / max(hardness, 1) * 10))
             on_target = (self.hit_cell[0] == mining_cell[0]) & (self.hit_cell[1] == mining_cell[1]) & hit
             block = np.where(on_target, self._crack_base * (stage + 1) + block, block)
@@ -142,8 +146,9 @@ class Renderer:
         p = self.player
         yaw = math.radians(p.yaw)
         fwd, right = (math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))
-        things = [(m.x, m.z, MOBS[m.kind][4], MOBS[m.kind][5], (255, 80, 80) if m.hurt else MOBS[m.kind][3], 0.0, m)
-                  for m in env.mobs]
+        things = [(m.x, m.z, MOBS[m.kind].width * (1 + 0.25 * m.fuse / FUSE_STEPS), MOBS[m.kind].height,
+                   _mob_color(m), 0.0, m) for m in env.mobs]
+        things += [(a.x, a.z, 0.12, 0.06, ITEM_COLORS["arrow"], 0.42, None) for a in env.arrows]
         things += [(it.x, it.z, 0.3, 0.3, ITEM_COLORS.get(it.item, (200, 200, 200)),
                     0.25 + 0.35 * math.exp(-it.age / 4) * abs(math.sin(it.age / 2)), None) for it in env.items]
         order = sorted(things, key=lambda s: -((s[0] - p.x) ** 2 + (s[1] - p.z) ** 2))
@@ -269,3 +274,12 @@ class Renderer:
             self._number(rgb, mask, n, rect[2] - 22, rect[3] - 16)
         self._gui_key, self._gui = key, self._sparse(rgb, mask, 0)
         return self._gui
+
+
+def _mob_color(mob) -> tuple[int, int, int]:
+    """Red while hurt; a creeper with a burning fuse flashes white, faster as the fuse runs out."""
+    if mob.hurt:
+        return (255, 80, 80)
+    if mob.fuse and (mob.fuse * (1 + mob.fuse // 10)) // 4 % 2 == 0:
+        return (250, 250, 250)
+    return MOBS[mob.kind].rgb

@@ -13,7 +13,8 @@ def block_textures(seed: int = 7) -> np.ndarray:
     """(num_block_ids, 16, 16, 3) uint8; index 0 (air) is unused."""
     rng = np.random.default_rng(seed)
     tex = np.zeros((max(BLOCKS) + 1, TEX, TEX, 3), dtype=np.uint8)
-    for bid, (name, rgb, *_rest) in BLOCKS.items():
+    for bid, block in BLOCKS.items():
+        name, rgb = block.name, block.rgb
         noise = rng.normal(0, 10, (TEX, TEX, 1))
         base = np.array(rgb, dtype=np.float64)[None, None, :] + noise
         if name == "oak_log":  # vertical bark stripes

@@ -30,6 +30,8 @@ class Mob:
     turn_in: int = 0       # steps until the next wander decision
     attack_cooldown: int = 0
     uid: int = 0
+    fuse: int = 0          # creeper: steps of fuse burnt (see ``mobs``)
+    strafe: int = 1        # skeleton: strafing direction (+1 right, -1 left)
 
     @property
     def spec(self):
@@ -87,7 +89,7 @@ def generate(spec: SimTask, rng: np.random.Generator) -> tuple[np.ndarray, Playe
                 i, j = free[k]
                 k += 1
             uid += 1
-            mobs.append(Mob(kind, i + 0.5, j + 0.5, float(rng.uniform(0, 360)), MOBS[kind][0], uid=uid))
+            mobs.append(Mob(kind, i + 0.5, j + 0.5, float(rng.uniform(0, 360)), MOBS[kind].health, uid=uid))
     player = Player(spawn[0], spawn[1], yaw, pitch=float(rng.uniform(-10, 15)), inventory=dict(spec.inventory))
     return grid, player, mobs, spawn
 

@@ -1,9 +1,11 @@
-"""Scripted, noisy, human-like experts for every testbed task (they read privileged env state).
+"""The scripted expert's core: per-step dispatch on ``env.active``'s group, movement/cursor helpers.
 
-They walk and turn with bounded, jittery camera moves, hesitate, dig through blocks in the way,
-steer the GUI cursor onto buttons and click, wait at furnaces, pick dropped items up when the
-next subtask needs them, and keep acting for a while after the last success so recordings hold
-post-boundary behaviour. An expert follows ``env.active`` (set by the caller or a switcher).
+The expert reads privileged env state. It walks and turns with bounded, jittery camera moves,
+hesitates, steers the GUI cursor onto buttons and clicks, picks dropped items up when the next
+subtask needs them, and keeps acting for a while after the last success so recordings hold
+post-boundary behaviour. It follows ``env.active`` (set by the caller or a switcher). The group
+skills live in ``world_skills`` (mine, combat) and ``gui_skills`` (craft, smelt); the optional
+behaviour noise in ``noise``.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ import numpy as np
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
 from prismatic_cab.sim import gui as G
-from prismatic_cab.sim.items import BLOCK_ID, RECIPE_BY_OUTPUT
+from prismatic_cab.sim.experts import gui_skills, world_skills
+from prismatic_cab.sim.experts.noise import ExpertNoise, NoiseInjector, as_noise
+from prismatic_cab.sim.items import BLOCK_ID
 from prismatic_cab.sim.world import angle_to
 
 MAX_TURN = 9.5     # degrees per step (inside the mu-law camera range)
@@ -27,35 +31,20 @@ def idle() -> dict:
     return a
 
 
-def recipe_chain(target: str, inventory: dict[str, int]) -> list[str]:
-    """Recipes to click, in order, to make ``target`` from what is (or will be) in the inventory."""
-    inv, chain = dict(inventory), []
-
-    def need(item: str, n: int) -> None:
-        while inv.get(item, 0) < n:
-            recipe = RECIPE_BY_OUTPUT.get(item)
-            if recipe is None:
-                return
-            for ingredient, m in recipe.inputs:
-                need(ingredient, m)
-            for ingredient, m in recipe.inputs:
-                inv[ingredient] = inv.get(ingredient, 0) - m
-            inv[item] = inv.get(item, 0) + recipe.count
-            chain.append(item)
-
-    need(target, inv.get(target, 0) + 1)
-    return chain
-
-
 class Expert:
-    def __init__(self, env, seed: int | None = None, post_steps: tuple[int, int] = (30, 90)) -> None:
+    def __init__(self, env, seed: int | None = None, post_steps: tuple[int, int] = (30, 90),
+                 noise: float | ExpertNoise = 0.0) -> None:
         self.env = env
-        self.rng = np.random.default_rng(seed if seed is not None else env._seed + 7919)
+        seed = seed if seed is not None else env._seed + 7919
+        self.rng = np.random.default_rng(seed)
+        self.noise = NoiseInjector(as_noise(noise), seed)
         self.post_range = post_steps
         self.post_left: int | None = None
         self.pause = 0
         self.stuck, self.last_pos, self.unstick = 0, None, 0
         self.click_phase = 0
+        self.retreating = False
+        self.avoid: dict[tuple[int, int], int] = {}   # target cells behind a workstation -> until step
         self.done = False
 
     # --- helpers ---------------------------------------------------------------------------------
@@ -88,9 +77,11 @@ class Expert:
             a["jump"] = 1
         return dist <= stop and abs(delta) < 12
 
-    def _nearest_block(self, name: str):
+    def _nearest_block(self, name: str, exclude: set | frozenset = frozenset()):
         p, grid = self.env.player, self.env.grid
         cells = np.argwhere(grid == BLOCK_ID[name])
+        if exclude:
+            cells = np.array([c for c in cells if tuple(int(v) for v in c) not in exclude]).reshape(-1, 2)
         if not len(cells):
             return None
         d = np.hypot(cells[:, 0] + 0.5 - p.x, cells[:, 1] + 0.5 - p.z)
@@ -118,6 +109,10 @@ class Expert:
 
     # --- policy ----------------------------------------------------------------------------------
     def __call__(self, obs=None, info=None) -> dict:
+        override = self.noise.override(self.env)
+        if override is not None:
+            self.click_phase = 0
+            return override
         a = idle()
         env = self.env
         if self.pause > 0:
@@ -132,13 +127,15 @@ class Expert:
             self._collect_drops(a)  # the previous subtask's drop is this one's ingredient
             return a
         if task.group == "mine":
-            self._mine(a, task.target)
+            world_skills.mine(self, a, task.target)
         elif task.group == "combat":
-            self._combat(a, task.target)
+            world_skills.combat(self, a, task.target)
         elif task.group == "craft":
-            self._craft(a, task.target)
+            gui_skills.craft(self, a, task.target)
+        elif task.group == "smelt":
+            gui_skills.smelt(self, a, task.target)
         else:
-            self._smelt(a, task.target)
+            raise ValueError(f"task.group: no expert skill for {task.group!r} ({task.task_id})")
         if env.success_t[env.active] is not None and env.active < len(env.subtasks) - 1 and env.gui is None:
             self._collect_drops(a)
         return a
@@ -168,82 +165,3 @@ class Expert:
             for k in ("attack", "forward"):
                 a[k] = 0
             self._go(a, it.x, it.z, 0.3)
-
-    def _mine(self, a: dict, target: str) -> None:
-        env = self.env
-        cell = self._nearest_block(target)
-        if cell is None:
-            return
-        mob, looking_at = env._target()
-        if looking_at is not None and mob is None and math.hypot(looking_at[0] + 0.5 - env.player.x,
-                                                                 looking_at[1] + 0.5 - env.player.z) < 3.2:
-            if looking_at == cell or self.rng.random() < 0.97:  # dig through what is in the way, too
-                self._turn(a, self.rng.normal(0, 0.4))
-                a["attack"] = 1
-                return
-        self._go(a, cell[0] + 0.5, cell[1] + 0.5, 2.2)
-
-    def _combat(self, a: dict, target: str) -> None:
-        env = self.env
-        mobs = [m for m in env.mobs if m.kind == target]
-        if not mobs:
-            return
-        p = env.player
-        mob = min(mobs, key=lambda m: math.hypot(m.x - p.x, m.z - p.z))
-        facing = self._go(a, mob.x, mob.z, 1.6)
-        hit_mob, block = env._target()
-        dist = math.hypot(mob.x - p.x, mob.z - p.z)
-        if hit_mob is mob or (facing and dist < 3.0 and block is None):
-            a["attack"] = int(env.attack_cooldown == 0 and self.rng.random() < 0.8)
-        elif block is not None and dist < 3.5 and abs(angle_to(p.x, p.z, p.yaw, mob.x, mob.z)) < 15:
-            a["attack"] = 1  # a block between us: dig through it
-            a["forward"] = 0
-
-    def _open(self, a: dict, station: str | None) -> None:
-        """Open the inventory (no station) or walk to the station and use it."""
-        env = self.env
-        if env.gui is not None:
-            a["inventory"] = int(not env.prev["inventory"])  # wrong screen: close it
-            return
-        if station is None:
-            a["inventory"] = int(not env.prev["inventory"])
-            return
-        cell = self._nearest_block(station)
-        mob, looking_at = env._target()
-        if looking_at == cell:
-            a["use"] = int(not env.prev["use"])
-            return
-        self._go(a, cell[0] + 0.5, cell[1] + 0.5, 2.0)
-
-    def _craft(self, a: dict, target: str) -> None:
-        env = self.env
-        chain = recipe_chain(target, env.player.inventory)
-        if not chain:
-            return
-        screen = "table" if any(RECIPE_BY_OUTPUT[c].needs_table for c in chain) else "inventory"
-        if env.gui is None or env.gui.screen != screen:
-            self._open(a, "crafting_table" if screen == "table" else None)
-            self.pause = int(self.rng.integers(2, 8)) if a["inventory"] or a["use"] else 0  # taking the screen in
-            return
-        index = [r.output for r in G.recipes_for(screen)].index(chain[0])
-        self._click_at(a, G.button_rect(index))
-
-    def _smelt(self, a: dict, target: str) -> None:
-        env = self.env
-        if env.gui is None or env.gui.screen != "furnace":
-            self._open(a, "furnace")
-            self.pause = int(self.rng.integers(2, 8)) if a["use"] else 0
-            return
-        furnace = env.furnaces[env.gui.furnace_cell]
-        if furnace.output is not None:
-            self._click_at(a, G.SLOTS["output"])
-        elif furnace.input is None:
-            self._click_at(a, G.SLOTS["input"])
-        elif furnace.fuel is None and furnace.burn_left <= 0:
-            self._click_at(a, G.SLOTS["fuel"])
-        elif self.rng.random() < 0.2:  # wait, fidgeting with the cursor
-            a["camera"] = np.array([self.rng.normal(0, 1), self.rng.normal(0, 1)])
-
-
-def make_expert(env, seed: int | None = None) -> Expert:
-    return Expert(env, seed)

@@ -1,11 +1,17 @@
-"""Our optimizers against references on one process (torch's AdamW/Adafactor, a dense APOLLO transcription)."""
+"""Our optimizers against references on one process (torch's AdamW/Adafactor, a dense APOLLO transcription),
+and on 2 gloo ranks with DTensor (FSDP2-style dim-0) shards against one process, uneven shapes included."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
+import torch.distributed as dist
+import torch.multiprocessing as mp
+from torch.distributed.device_mesh import init_device_mesh
+from torch.distributed.tensor import Shard, distribute_tensor
 
 from prismatic_cab.training.optim.adafactor import Adafactor
 from prismatic_cab.training.optim.adamw import AdamW
@@ -120,3 +126,94 @@ def test_warmup_cosine_schedule_resumes_exactly():
     state = {**sched.state_dict(), "step_count": 50}
     other.load_state_dict(state)
     assert other.lr == pytest.approx(lrs[50])
+
+
+def test_apollo_non_projected_parameters_take_torch_adamw_steps():
+    shapes = [(12, 5), (7,)]
+
+    def ours(ps):
+        return Apollo([{"params": ps, "names": ["a", "b"]}], lr=1e-2, weight_decay=0.1, eps=1e-8)
+
+    for a, b in zip(run(ours, shapes), run(lambda ps: torch.optim.AdamW(ps, lr=1e-2, weight_decay=0.1), shapes)):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-6)
+
+
+# tall, wide, uneven rows and columns over 2 ranks, a 1-row wide matrix (rank 1 holds no rows), a vector
+SHARD_SHAPES = [(12, 5), (4, 9), (5, 9), (9, 3), (1, 8), (7,)]
+
+
+def sharded_factories():
+    def apollo(scale_type, scale, rank):
+        def make(ps):
+            groups = [{"params": [p], "names": [f"w{i}"], "rank": rank} for i, p in enumerate(ps) if p.dim() == 2]
+            groups.append({"params": [p for p in ps if p.dim() != 2], "names": ["v"]})
+            return Apollo(groups, lr=1e-2, weight_decay=0.1, scale_type=scale_type, scale=scale)
+        return make
+    return {"adamw": lambda ps: AdamW(ps, lr=1e-2, weight_decay=0.1),
+            "adafactor": lambda ps: Adafactor(ps, lr=1e-2, weight_decay=0.1),
+            "apollo": apollo("channel", 1.0, 2), "apollo-mini": apollo("tensor", 128.0, 1)}
+
+
+def run_sharded(opt_factory, mesh, steps=4, seed=0):
+    """Like ``run`` but on DTensor parameters sharded on dim 0 over ``mesh`` (every rank draws the same values)."""
+    g = torch.Generator().manual_seed(seed)
+    params = [torch.nn.Parameter(distribute_tensor(torch.randn(s, generator=g), mesh, [Shard(0)]))
+              for s in SHARD_SHAPES]
+    opt = opt_factory(params)
+    for _ in range(steps):
+        for p in params:
+            p.grad = distribute_tensor(torch.randn(p.shape, generator=g), mesh, [Shard(0)])
+        opt.step()
+    return params, opt
+
+
+def _sharded_worker(rank, world, store_path, out_path):
+    dist.init_process_group("gloo", store=dist.FileStore(store_path, world), rank=rank, world_size=world)
+    try:
+        mesh = init_device_mesh("cpu", (world,))
+        results, wide_state = {}, {}
+        for name, factory in sharded_factories().items():
+            params, opt = run_sharded(factory, mesh)
+            results[name] = [p.full_tensor() for p in params]
+            if name.startswith("apollo"):  # the r x n moments of the wide (4, 9) matrix
+                m = opt.state[params[1]]["exp_avg"]
+                wide_state[name] = (tuple(m.shape), tuple(m.to_local().shape), tuple(m.placements))
+        if rank == 0:
+            torch.save({"results": results, "wide_state": wide_state}, out_path)
+    finally:
+        dist.destroy_process_group()
+
+
+def test_two_ranks_on_dtensor_shards_match_one_process(tmp_path):
+    out = tmp_path / "sharded.pt"
+    mp.start_processes(_sharded_worker, args=(2, str(tmp_path / "store"), str(out)), nprocs=2, start_method="spawn")
+    got = torch.load(out, weights_only=False)
+    for name, factory in sharded_factories().items():
+        g = torch.Generator().manual_seed(0)
+        params = [torch.nn.Parameter(torch.randn(s, generator=g)) for s in SHARD_SHAPES]
+        opt = factory(params)
+        for _ in range(4):
+            for p in params:
+                p.grad = torch.randn(p.shape, generator=g)
+            opt.step()
+        for shape, a, b in zip(SHARD_SHAPES, got["results"][name], params):
+            torch.testing.assert_close(a, b.detach(), rtol=1e-5, atol=1e-6, msg=f"{name} {shape}")
+    for name, (global_shape, local_shape, placements) in got["wide_state"].items():
+        assert global_shape == (2 if name == "apollo" else 1, 9), name
+        assert local_shape == (global_shape[0], 5) and placements == (Shard(1),), (name, local_shape, placements)
+
+
+def test_apollo_state_shards_on_the_3b_plan():
+    """Issue 12 section 3: APOLLO's per-rank share of its state is <= 0.52 on 2 ranks (0.65 when wide moments were
+    replicated)."""
+    from prismatic_cab.conf import parse_cli
+    from prismatic_cab.conf.training import TrainConfig
+    from prismatic_cab.models import get_policy
+    from prismatic_cab.training.memory_plan import memory_plan
+
+    root = Path(__file__).parents[1]
+    for optimizer in ("apollo", "apollo-mini"):
+        cfg = parse_cli(TrainConfig, ["--config_path", str(root / "configs" / "cab_paligemma_3b.yaml"),
+                                      "--optimizer.type", optimizer])
+        plan = memory_plan(get_policy(cfg.model, device="meta"), cfg.optimizer, world_size=2)
+        assert plan["per_rank"]["optimizer_state"] / plan["optimizer_state_total"] <= 0.52, optimizer

@@ -3,8 +3,8 @@
 Parameters and gradients: FSDP2 dim-0 shards (fp32 master weights; frozen weights sharded too).
 Optimizer state: what *our* optimizer implementations allocate -- their ``init_state`` is run on
 simulated meta shards of rank 0 (the largest), so replicated pieces (Adafactor's column
-statistics, APOLLO's moments of wide projections) count in full on every rank. Activations: an
-estimate (documented below), not a measurement.
+statistics) count in full on every rank, and sharded ones (APOLLO's row- or column-sharded
+moments) count as rank 0's share. Activations: an estimate (documented below), not a measurement.
 """
 
 from __future__ import annotations

@@ -1,10 +1,12 @@
-"""AdamW (decoupled weight decay, bias-corrected), elementwise on local shards: exact under FSDP2."""
+"""AdamW (decoupled weight decay, bias-corrected), elementwise on local shards: exact under FSDP2.
+
+The update itself is ``base.adamw_update`` (reference: ``torch.optim.AdamW``), shared with
+APOLLO's non-projected parameters so the two can never drift apart.
+"""
 
 from __future__ import annotations
 
-import math
-
-from prismatic_cab.training.optim.base import ShardAwareOptimizer, adam_moments
+from prismatic_cab.training.optim.base import ShardAwareOptimizer, adamw_update
 
 
 class AdamW(ShardAwareOptimizer):
@@ -19,12 +21,6 @@ class AdamW(ShardAwareOptimizer):
 
     def update(self, p, group, state) -> None:
         shard = self.shard(p)
-        param, grad = shard.local(p), shard.local(p.grad)
-        beta1, beta2 = group["betas"]
         state["step"] += 1
-        m, v = adam_moments(state, grad, beta1, beta2)
-        bc1, bc2 = 1.0 - beta1 ** state["step"], 1.0 - beta2 ** state["step"]
-        if group["weight_decay"]:
-            param.mul_(1.0 - group["lr"] * group["weight_decay"])
-        denom = (v.sqrt() / math.sqrt(bc2)).add_(group["eps"])
-        param.addcdiv_(m, denom, value=-group["lr"] / bc1)
+        adamw_update(shard.local(p), shard.local(p.grad), state, group["lr"], group["betas"], group["eps"],
+                     group["weight_decay"])

@@ -6,9 +6,17 @@ Correct on dim-0 sharded parameters (apollo-torch is not, and running it per sha
 different algorithm). The projection side is chosen from the *global* shape, with the same seed
 on every rank: for a tall m x n matrix (m >= n) the projection mixes columns, R = G P^T (m x r),
 which is shard-local; for a wide one it mixes rows, R = P G (r x n), which needs one all-reduce
-of r x n floats over the shard group. Channel norms, tensor norms and the limiter's norm are
-reduced the same way. The projection is regenerated from (seed, parameter, block of
-``update_proj_gap`` steps), so it is never stored: optimizer state stays tensors and ints.
+of r x n floats over the shard group. Either way the moments are sharded, never replicated: a tall
+matrix's m x r moments by rows like the parameter, a wide one's r x n moments by columns (each rank
+keeps its columns of the all-reduced R; the 1 x n channel factors are gathered with one all-reduce
+of n floats). Tensor norms and the limiter's norm are sums over the shard group. The projection is
+regenerated from (seed, parameter, block of ``update_proj_gap`` steps), so it is never stored:
+optimizer state stays tensors and ints.
+
+References: the projected update follows apollo-torch (``step_size = lr * sqrt(1 - beta2^t) /
+(1 - beta1^t)``, eps inside the normalisation, weight decay ``p -= lr * wd * p`` after the step);
+the non-projected parameters get this package's one AdamW update (``base.adamw_update``, which
+follows ``torch.optim.AdamW``).
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import zlib
 
 import torch
 
-from prismatic_cab.training.optim.base import ShardAwareOptimizer, adam_moments
+from prismatic_cab.training.optim.base import ShardAwareOptimizer, adam_moments, adamw_update
 
 
 def projection(seed: int, name: str, block: int, shape: tuple[int, int], rank: int, device, dtype) -> torch.Tensor:
@@ -56,8 +64,10 @@ class Apollo(ShardAwareOptimizer):
         if rows >= cols:  # tall: moments of G P^T, rows sharded like the parameter
             make = lambda: shard.like_param(param.new_zeros(param.shape[0], rank, dtype=torch.float32),  # noqa: E731
                                             (rows, rank))
-        else:             # wide: moments of P G, replicated
-            make = lambda: param.new_zeros(rank, cols, dtype=torch.float32)  # noqa: E731
+        else:             # wide: moments of P G, columns sharded over the same ranks
+            _, size = shard.column_range(cols)
+            make = lambda: shard.like_param_columns(param.new_zeros(rank, size, dtype=torch.float32),  # noqa: E731
+                                                    (rank, cols))
         state["exp_avg"], state["exp_avg_sq"] = make(), make()
         state["scaled_grad_norm"] = param.new_zeros((), dtype=torch.float32)  # 0 = no previous step yet
 
@@ -66,14 +76,13 @@ class Apollo(ShardAwareOptimizer):
         param, grad = shard.local(p), shard.local(p.grad)
         beta1, beta2 = group["betas"]
         state["step"] += 1
+        if not self._projected(shard, group):
+            adamw_update(param, grad, state, group["lr"], group["betas"], group["eps"], group["weight_decay"])
+            return
         step = state["step"]
         bc1, bc2 = 1.0 - beta1**step, 1.0 - beta2**step
         step_size = group["lr"] * math.sqrt(bc2) / bc1
-        if not self._projected(shard, group):
-            m, v = adam_moments(state, grad, beta1, beta2)
-            param.add_(m / v.sqrt().add_(group["eps"]), alpha=-step_size)
-        else:
-            param.add_(self._scaled_gradient(p, shard, grad, group, state), alpha=-step_size)
+        param.add_(self._scaled_gradient(p, shard, grad, group, state), alpha=-step_size)
         if group["weight_decay"]:
             param.add_(param, alpha=-group["lr"] * group["weight_decay"])
 
@@ -92,22 +101,20 @@ class Apollo(ShardAwareOptimizer):
         g = grad.float()
         if tall:  # (m_local x n) @ (n x r): rows stay local
             low = g @ proj.float().t()
-        else:     # (r x m_local) @ (m_local x n), summed over the shard group
+        else:     # (r x m_local) @ (m_local x n), summed over the shard group; keep this rank's columns
             local_rows = proj[shard.row_offset:shard.row_offset + g.shape[0]].float()
-            low = shard.all_reduce_sum(local_rows.t() @ g)
+            offset, size = shard.column_range(cols)
+            low = shard.all_reduce_sum(local_rows.t() @ g)[:, offset:offset + size]
         m, v = adam_moments(state, low, *group["betas"])
         normed = m / v.sqrt().add_(group["eps"])
         if group["scale_type"] == "channel":
             if tall:  # per row of G: norms over the r projected columns (local rows)
                 factor = normed.norm(dim=1, keepdim=True) / (low.norm(dim=1, keepdim=True) + 1e-8)
-            else:     # per column of G: R is replicated after the all-reduce
+            else:     # per column of G: this rank's columns, then all of them
                 factor = normed.norm(dim=0, keepdim=True) / (low.norm(dim=0, keepdim=True) + 1e-8)
-        else:
-            if tall:
-                num, den = shard.sum_sq(normed).sqrt(), shard.sum_sq(low).sqrt()
-            else:
-                num, den = normed.norm(), low.norm()
-            factor = num / (den + 1e-8)
+                factor = shard.gather_columns(factor, cols)
+        else:  # rows (tall) or columns (wide) of R are spread over the shard group
+            factor = shard.sum_sq(normed).sqrt() / (shard.sum_sq(low).sqrt() + 1e-8)
         scaled = g * factor
         norm = shard.sum_sq(scaled).sqrt()
         if state["step"] > 1:  # Fira's norm-growth limiter

@@ -8,6 +8,8 @@ be dropped.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -75,3 +77,22 @@ def adam_moments(state: dict, grad: Tensor, beta1: float, beta2: float) -> tuple
     m.mul_(beta1).add_(grad, alpha=1.0 - beta1)
     v.mul_(beta2).addcmul_(grad, grad, value=1.0 - beta2)
     return m, v
+
+
+def adamw_update(param: Tensor, grad: Tensor, state: dict, lr: float, betas: tuple[float, float], eps: float,
+                 weight_decay: float) -> None:
+    """The one AdamW step of this package, on local (shard) tensors; ``state["step"]`` is already incremented.
+
+    Reference: ``torch.optim.AdamW`` (single-tensor, non-amsgrad path), i.e. Loshchilov & Hutter's
+    decoupled weight decay as torch places it: ``p *= 1 - lr * wd`` *before* the Adam step, and eps
+    added to the bias-corrected ``sqrt(v) / sqrt(1 - beta2^t)``. Used by ``AdamW`` and by APOLLO's
+    non-projected parameters (tested against ``torch.optim.AdamW`` for both).
+    """
+    beta1, beta2 = betas
+    step = state["step"]
+    m, v = adam_moments(state, grad, beta1, beta2)
+    bc1, bc2 = 1.0 - beta1**step, 1.0 - beta2**step
+    if weight_decay:
+        param.mul_(1.0 - lr * weight_decay)
+    denom = (v.sqrt() / math.sqrt(bc2)).add_(eps)
+    param.addcdiv_(m, denom, value=-lr / bc1)

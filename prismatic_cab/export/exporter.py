@@ -51,21 +51,29 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
     with warnings.catch_warnings():  # "no process group: loading in a single process" is the point here
         warnings.simplefilter("ignore", UserWarning)
         dcp.load(state, checkpoint_id=str(checkpoint), no_dist=True)
-    tensors = {k: v.detach().contiguous() for k, v in state["model"].items()}
+    return write_export(policy, state["model"], training_preprocessing(cfg), out,
+                        {"source_checkpoint": str(checkpoint.resolve()), "step": train_state["step"]})
+
+
+def write_export(policy, trained: dict[str, torch.Tensor], preprocessing: FramePreprocessing, out: str | Path,
+                 source: dict) -> dict:
+    """Write an export of ``policy``'s trainable tensors ``trained``; ``source`` says where they came from."""
+    out = Path(out)
+    cfg_model = policy.cfg
+    tensors = {k: v.detach().contiguous() for k, v in trained.items()}
     out.mkdir(parents=True, exist_ok=True)
     weights = out / "model.safetensors"
     tmp = out / ".model.safetensors.tmp"
     save_file(tensors, str(tmp), metadata={"format": EXPORT_FORMAT})
     tmp.replace(weights)
-    atomic_write_json(out / "config.json", {"model": draccus.encode(cfg.model), "format": EXPORT_FORMAT,
-                                            "preprocessing": training_preprocessing(cfg).to_json()})
+    atomic_write_json(out / "config.json", {"model": draccus.encode(cfg_model), "format": EXPORT_FORMAT,
+                                            "preprocessing": preprocessing.to_json()})
     groups = policy.module_groups()
     manifest = {
         "format": EXPORT_FORMAT,
-        "source_checkpoint": str(checkpoint.resolve()),
-        "step": train_state["step"],
-        "backbone": cfg.model.backbone.backbone_id,
-        "completion": cfg.model.completion.head_id,
+        **source,
+        "backbone": cfg_model.backbone.backbone_id,
+        "completion": cfg_model.completion.head_id,
         "trainable_modules": [name for name, m in groups.items() if any(p.requires_grad for p in m.parameters())],
         "rebuilt_from_config": [name for name, m in groups.items() if not any(p.requires_grad for p in m.parameters())],
         "tensors": {k: {"shape": list(v.shape), "dtype": str(v.dtype).removeprefix("torch.")}

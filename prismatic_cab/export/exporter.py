@@ -24,6 +24,7 @@ from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import read_train_state, validate_checkpoint
 from prismatic_cab.util.io import atomic_write_json
 
+
 def training_preprocessing(cfg: TrainConfig) -> FramePreprocessing:
     """The frame preprocessing the run trained on (from its shard manifest), so evaluation repeats it."""
     root = Path(cfg.shard_root)

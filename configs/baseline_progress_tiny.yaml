@@ -6,7 +6,7 @@ model:
   completion:
     type: progress                 # step-to-event regression (STG), pre-event only
     horizon: 200                   # D: regression clip in steps
-    K: 20                          # score = max(0, K - predicted steps-to-event)
+    score_radius: 20               # R: score = max(0, R - predicted steps-to-event)
   num_frames: 4                    # F stacked frames (20 Hz, contiguous)
   chunk_len: 6                     # C=6 action steps per training example
   inference_chunk_len: 4           # policy runs every 4 steps and executes a 4-step chunk

@@ -175,7 +175,7 @@ def test_bad_checkpoints_are_refused(demo_shards, tmp_path):
     with pytest.raises(CheckpointError, match="no complete checkpoint"):
         in_process(demo_shards, run, resume="true")
     in_process(demo_shards, run, max_steps=2)
-    with pytest.raises(CheckpointError, match="already has checkpoints"):
+    with pytest.raises(ValueError, match="is not empty.*--resume true.*--overwrite true"):
         in_process(demo_shards, run, max_steps=2)
     with pytest.raises(CheckpointError, match=r"different model: model\.completion\.K"):
         in_process(demo_shards, run, max_steps=3, resume="true", **{"model.completion.K": 30})

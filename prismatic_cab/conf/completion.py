@@ -2,6 +2,12 @@
 
 Every head reads the same per-step readout positions of the same backbone; only CaB (with
 ``how_on``) lets actions condition on its output.
+
+"K" had three meanings; each is now its own field: ``bpt.K`` is the BPT window radius (the
+vocabulary), ``progress``/``signed-distance`` ``score_radius`` is the radius of the switching
+score max(0, R - |.|), and the crop's post-event window is ``crop.bpt_window`` of the shard build.
+``bpt_label_window`` says which window a head needs its batches' BPT labels computed with (None:
+it reads no BPT label), so no caller guesses it.
 """
 
 from __future__ import annotations
@@ -28,6 +34,11 @@ class CompletionConfig(ChoiceRegistry):
         """Whether action tokens may see the completion token (CaB-How); baselines never do."""
         return False
 
+    @property
+    def bpt_label_window(self) -> int | None:
+        """BPT window the batches' BPT labels must use; None: this head reads no BPT label (How-OFF wiring)."""
+        return None
+
 
 @CompletionConfig.register_subclass("bpt")
 @dataclass
@@ -41,6 +52,10 @@ class BPTCompletionConfig(CompletionConfig):
     @property
     def conditions_actions(self) -> bool:
         return self.how_on
+
+    @property
+    def bpt_label_window(self) -> int | None:
+        return self.K
 
 
 @CompletionConfig.register_subclass("binary")
@@ -58,21 +73,22 @@ class HazardCompletionConfig(CompletionConfig):
 @dataclass
 class _RegressionCompletionConfig(CompletionConfig):
     horizon: int = 200                   # regression clip D in steps (targets are divided by D)
-    K: int = 20                          # proximity radius of the score max(0, K - |.|)
+    score_radius: int = 20               # R of the switching score max(0, R - |.|), in steps
 
     def __post_init__(self) -> None:
         require(isinstance(self.horizon, int) and self.horizon > 0, "model.completion.horizon",
                 "a positive integer", self.horizon)
-        require(isinstance(self.K, int) and self.K > 0, "model.completion.K", "a positive integer", self.K)
+        require(isinstance(self.score_radius, int) and self.score_radius > 0, "model.completion.score_radius",
+                "a positive integer", self.score_radius)
 
 
 @CompletionConfig.register_subclass("progress")
 @dataclass
 class ProgressCompletionConfig(_RegressionCompletionConfig):
-    """Step-to-event regression clip(t* - t, 0, D), pre-event only (STG); score = max(0, K - tte)."""
+    """Step-to-event regression clip(t* - t, 0, D), pre-event only (STG); score = max(0, R - tte)."""
 
 
 @CompletionConfig.register_subclass("signed-distance")
 @dataclass
 class SignedDistanceCompletionConfig(_RegressionCompletionConfig):
-    """Signed distance regression clip(t - t*, -D, D); score = max(0, K - |d|)."""
+    """Signed distance regression clip(t - t*, -D, D); score = max(0, R - |d|)."""

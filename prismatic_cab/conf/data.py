@@ -10,7 +10,7 @@ from prismatic_cab.conf.validation import require
 @dataclass
 class CropConfig:
     pre_event: int = 200                 # decision steps start up to this many steps before t*
-    bpt_window: int = 20                 # K: the post-event range is K + post_buffer steps
+    bpt_window: int = 20                 # post-event decision range is bpt_window + post_buffer steps (match bpt.K)
     post_buffer: int = 10
     context_frames: int = 4              # F: frames stored before the first decision step
     chunk_len: int = 6                   # C: actions stored after the last decision step

@@ -1,7 +1,9 @@
 """Synthetic policy batches: random frames and actions with event-derived BPT labels.
 
 Used by the smoke job, the benchmarks and the tests, where only shapes, masks and the label
-construction matter. Labels come from the same ``BPTVocab`` and signed distances as real data.
+construction matter. Labels come from the same ``BPTVocab`` and signed distances as real data;
+a head that reads no BPT label (``bpt_label_window`` None: the baselines) gets all-zero BPT ids,
+which its How-OFF wiring never looks at.
 """
 
 from __future__ import annotations
@@ -28,12 +30,14 @@ def synthetic_batch(cfg: ModelConfig, tokenizer: TextTokenizer, batch_size: int 
             for i in range(batch_size)]
     text_ids, text_mask = pad_instructions(text, tokenizer.pad_id)
     offsets = torch.arange(chunk)[None, :] - t_star + 3 * torch.arange(batch_size)[:, None]
-    vocab = BPTVocab(getattr(cfg.completion, "K", 20))
+    window = cfg.completion.bpt_label_window
+    bpt_ids = (torch.as_tensor(BPTVocab(window).labels(offsets.numpy())) if window is not None
+               else torch.zeros(offsets.shape, dtype=torch.long))
     return PolicyBatch(
         frames=torch.randint(0, 256, (batch_size, cfg.num_frames, size, size, 3), dtype=torch.uint8, generator=g),
         text_ids=text_ids,
         text_mask=text_mask,
-        bpt_ids=torch.as_tensor(vocab.labels(offsets.numpy())),
+        bpt_ids=bpt_ids,
         button_ids=torch.randint(0, 4321, (batch_size, chunk), generator=g),
         mouse_ids=torch.randint(0, 441, (batch_size, chunk), generator=g),
         event_offset=offsets,

@@ -7,6 +7,8 @@ switching wrapper aggregates over L steps and thresholds with one global theta.
 
 from __future__ import annotations
 
+import abc
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -20,6 +22,7 @@ from prismatic_cab.conf.completion import (
     HazardCompletionConfig,
     ProgressCompletionConfig,
     SignedDistanceCompletionConfig,
+    _RegressionCompletionConfig,
 )
 
 Parts = dict[str, tuple[torch.Tensor, torch.Tensor]]  # name -> (sum over targets, number of targets)
@@ -41,7 +44,22 @@ def _init_linear(layer: nn.Linear, std: float = 0.02) -> nn.Linear:
     return layer
 
 
-class BPTHead(nn.Module):
+class CompletionHead(nn.Module, abc.ABC):
+    """What the policy needs from a completion head: logits, supervised steps, loss parts, switching score."""
+
+    kind: str
+
+    @abc.abstractmethod
+    def target_weights(self, event_offset: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+        """Which steps this head is supervised on (its loss's denominator)."""
+
+    @abc.abstractmethod
+    def loss(self, out: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
+             step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
+        """Per-part (sum, count) over the supervised steps, and extras (e.g. correct predictions)."""
+
+
+class BPTHead(CompletionHead):
     """Categorical posterior p_t(y) over the BPT vocabulary; loss = CE against the event-derived label."""
 
     kind = "bpt"
@@ -68,8 +86,8 @@ class BPTHead(nn.Module):
         return self.vocab.score(logits.float().softmax(-1), kernel)
 
 
-class _ScalarHead(nn.Module):
-    """One scalar per step from the completion readout."""
+class _ScalarHead(CompletionHead):
+    """One scalar per step from the completion readout; subclasses say which steps and what loss and score."""
 
     kind = "scalar"
 
@@ -83,7 +101,8 @@ class _ScalarHead(nn.Module):
 
     @property
     def horizon(self) -> int:
-        return getattr(self.cfg, "horizon", 1)
+        """Regression clip D that scales the targets; 1 for heads that regress nothing (binary, hazard)."""
+        return self.cfg.horizon if isinstance(self.cfg, _RegressionCompletionConfig) else 1
 
     def target_weights(self, event_offset: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
         """Which steps this head is supervised on (its loss's denominator)."""
@@ -99,8 +118,13 @@ class _ScalarHead(nn.Module):
     def _weights(self, t):
         return torch.ones_like(t.done)
 
-    def _per_step_loss(self, pred, t):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def _per_step_loss(self, pred, t):
+        """Per-step loss of the scalar prediction against ``baseline_targets``."""
+
+    @abc.abstractmethod
+    def score(self, pred: torch.Tensor) -> torch.Tensor:
+        """Per-step switching score s_t."""
 
 
 class BinaryHead(_ScalarHead):
@@ -127,7 +151,7 @@ class HazardHead(_ScalarHead):
 
 
 class ProgressHead(_ScalarHead):
-    """Time-to-event regression (targets / D), pre-event only (STG); score = max(0, K - tte)."""
+    """Time-to-event regression (targets / D), pre-event only (STG); score = max(0, R - tte)."""
 
     def _weights(self, t):
         return t.time_to_event_mask
@@ -137,18 +161,18 @@ class ProgressHead(_ScalarHead):
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         tte = pred.float().clamp(0.0, 1.0) * self.horizon
-        return (self.cfg.K - tte).clamp_min(0.0)
+        return (self.cfg.score_radius - tte).clamp_min(0.0)
 
 
 class SignedDistanceHead(_ScalarHead):
-    """Signed distance regression clip(t - t*, -D, D) / D; score = max(0, K - |d|)."""
+    """Signed distance regression clip(t - t*, -D, D) / D; score = max(0, R - |d|)."""
 
     def _per_step_loss(self, pred, t):
         return (pred - t.signed_distance) ** 2
 
     def score(self, pred: torch.Tensor) -> torch.Tensor:
         d = pred.float().clamp(-1.0, 1.0) * self.horizon
-        return (self.cfg.K - d.abs()).clamp_min(0.0)
+        return (self.cfg.score_radius - d.abs()).clamp_min(0.0)
 
 
 #: completion config class -> head class (materialize.py fails loudly on anything else).

@@ -9,6 +9,7 @@ only on the last micro-batch.
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import sys
 import time
@@ -26,13 +27,17 @@ from prismatic_cab.data.loader import ShardLoader
 from prismatic_cab.models import get_policy, get_text_tokenizer
 from prismatic_cab.models.accounting import flops_per_token, image_tokens_per_frame
 from prismatic_cab.overwatch import get_overwatch
-from prismatic_cab.training.checkpoint import CheckpointError, CheckpointManager, check_compatible, read_train_state
+from prismatic_cab.training.checkpoint import CheckpointManager, check_compatible, read_train_state
 from prismatic_cab.training.distributed import DistContext
 from prismatic_cab.training.fsdp import apply_fsdp
+from prismatic_cab.training.labels import dataset_bpt_window
 from prismatic_cab.training.metrics import MetricsLog, peak_flops, peak_memory_bytes
 from prismatic_cab.training.nonfinite import check_finite_step
 from prismatic_cab.training.optim.materialize import get_optimizer
 from prismatic_cab.training.optim.schedule import WarmupCosine
+from prismatic_cab.training.resume import resume_changes
+from prismatic_cab.training.run_dir import hold_run_dir
+from prismatic_cab.training.stateful import AttrStateful, FlatStateful
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 log = get_overwatch("train")
@@ -57,14 +62,16 @@ def global_totals(step_parts: list, device, grad_norm: torch.Tensor):
     return sums, counts, extras, next(values)
 
 
-class TrainingStrategy:
+class TrainingStrategy(abc.ABC):
     def __init__(self, cfg: TrainConfig, ctx: DistContext) -> None:
         self.cfg, self.ctx = cfg, ctx
         self.run_dir = Path(cfg.run_dir)
+        self.run_lock = None  # rank 0's lock on run_dir, held from setup() to the end of train()
 
     # --- what subclasses decide ------------------------------------------------------------------
+    @abc.abstractmethod
     def shard_model(self, policy) -> str:
-        raise NotImplementedError
+        """Shard ``policy`` in place over the run's mesh; returns the precision used."""
 
     def micro_step(self, model, is_last: bool):
         return contextlib.nullcontext()
@@ -82,6 +89,7 @@ class TrainingStrategy:
 
     def setup(self) -> None:
         cfg, ctx = self.cfg, self.ctx
+        self.run_lock = hold_run_dir(self.run_dir, ctx.rank, cfg.resume, cfg.overwrite, log)
         torch.manual_seed(cfg.seed)
         self.policy = get_policy(cfg.model, device=ctx.device)
         self.precision = self.shard_model(self.policy)
@@ -92,7 +100,7 @@ class TrainingStrategy:
             raise ValueError("data_root: expected a build_shards output folder, got ''")
         tokenizer = get_text_tokenizer(cfg.model)
         dataset = CropDataset(cfg.shard_root, cfg.data.split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
-                              getattr(cfg.model.completion, "K", 20), cfg.model.max_text_len,
+                              dataset_bpt_window(cfg), cfg.model.max_text_len,
                               cfg.model.backbone.image_size, seed=cfg.seed,
                               drop_null_actions=cfg.data.drop_null_actions)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
@@ -102,16 +110,15 @@ class TrainingStrategy:
         resume_step = None
         if cfg.resume:
             path = self.checkpoints.latest()
-            check_compatible(read_train_state(path), identity(cfg), path)
-            state = self.checkpoints.load(path, self.policy, self.optimizer)
-            self.step, self.tokens_seen = int(state["step"]), int(state["tokens_seen"])
-            self.scheduler.load_state_dict(state["scheduler"])
-            self.loader.load_state_dict(state["loader"])
+            saved = read_train_state(path)
+            check_compatible(saved, identity(cfg), path)
+            changes = resume_changes(saved["config"], draccus.encode(cfg), cfg.resume_overrides, str(path))
+            state = self.checkpoints.load(path, self.policy, self.optimizer, self.stateful(), ctx.world_size)
             resume_step = self.step
             log.info(f"resumed from {path} at step {self.step} (saved on {state['world_size']} ranks, "
                      f"now {ctx.world_size})")
-        elif (self.run_dir / "checkpoints" / "latest").exists():
-            raise CheckpointError(f"{self.run_dir} already has checkpoints: pass --resume true or a new --run_dir")
+            for change in changes:
+                log.warning(f"resume: {change} (allowed by --resume_overrides)")
         if ctx.is_rank_zero:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             atomic_write_text(self.run_dir / "config.yaml", draccus.dump(cfg))
@@ -120,8 +127,16 @@ class TrainingStrategy:
         self.flops_per_token = flops_per_token(self.policy)
         self.peak = peak_flops(ctx.device)
 
+    def release_run_dir(self) -> None:
+        if self.run_lock is not None:
+            self.run_lock.release()
+
     def train(self) -> dict:
-        self.setup()
+        try:
+            self.setup()
+        except BaseException:
+            self.release_run_dir()
+            raise
         cfg, ctx = self.cfg, self.ctx
         accumulation = self.loader.accumulation
         log.info(f"training {cfg.model.completion.head_id} on {ctx.world_size} rank(s) ({ctx.device.type}, "
@@ -143,6 +158,7 @@ class TrainingStrategy:
             bar.close()
             self.loader.close()
             self.metrics.close()
+            self.release_run_dir()
         return {"step": self.step, "run_dir": str(self.run_dir.resolve()), "last": last,
                 "checkpoint": str(self.checkpoints.root / "latest")}
 
@@ -194,11 +210,15 @@ class TrainingStrategy:
         suffix = self.policy.layout(batch.chunk_len).length
         return int(batch.batch_size * (per_frame * batch.frames.shape[1] + suffix) + batch.text_mask.sum())
 
+    def stateful(self) -> dict:
+        """What the checkpointer saves and restores besides the model and optimizer (DCP ``Stateful`` objects)."""
+        return {"progress": AttrStateful(self, ("step", "tokens_seen")), "scheduler": FlatStateful(self.scheduler),
+                "loader": FlatStateful(self.loader)}
+
     def save(self) -> None:
-        state = {"step": self.step, "tokens_seen": self.tokens_seen, "scheduler": self.scheduler.state_dict(),
-                 "loader": self.loader.state_dict(), "world_size": self.ctx.world_size, **identity(self.cfg),
-                 "config": draccus.encode(self.cfg)}
-        path = self.checkpoints.save(self.step, self.policy, self.optimizer, state)
+        meta = {"step": self.step, "tokens_seen": self.tokens_seen, "world_size": self.ctx.world_size,
+                **identity(self.cfg), "config": draccus.encode(self.cfg)}
+        path = self.checkpoints.save(self.step, self.policy, self.optimizer, self.stateful(), meta)
         log.info(f"saved {path}")
 
 
@@ -212,6 +232,3 @@ class FSDPStrategy(TrainingStrategy):
     def micro_step(self, model, is_last: bool):
         model.set_requires_gradient_sync(is_last)
         return contextlib.nullcontext()
-
-
-STRATEGIES = {"fsdp": FSDPStrategy}

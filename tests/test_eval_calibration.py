@@ -172,3 +172,182 @@ def test_corrupt_calibration_files_name_the_field(tmp_path):
         CalibrationFile.load(path)
     with pytest.raises(FileNotFoundError, match="dev bank"):
         CalibrationFile.load(tmp_path / "missing.json")
+
+
+# ------------------------------------------------------------------------------ score files
+from prismatic_cab.eval.scores_io import (  # noqa: E402
+    ScoreFileError,
+    ScoreRecord,
+    append_scores,
+    group_by_method,
+    read_scores,
+    write_scores,
+)
+
+
+def rec(method, episode, task="mine:oak_log", t_star=3, scores=(0.0, 1.0, 2.0, 3.0, 4.0)):
+    return ScoreRecord(method, episode, task, t_star, np.asarray(scores, dtype=float))
+
+
+def test_score_file_roundtrip_and_append(tmp_path):
+    path = write_scores(tmp_path / "s.jsonl", [rec("a", "e0"), rec("b", "e0", t_star=None)])
+    append_scores(path, [rec("a", "e1", "craft:stick", 0)])
+    got = read_scores(path)
+    assert [(r.method, r.episode, r.t_star) for r in got] == [("a", "e0", 3), ("b", "e0", None), ("a", "e1", 0)]
+    np.testing.assert_array_equal(got[0].scores, [0, 1, 2, 3, 4])
+    assert list(group_by_method(got)) == ["a", "b"] and len(group_by_method(got)["a"]) == 2
+
+
+GOOD = '{"method": "a", "episode": "e0", "task": "mine:oak_log", "t_star": 1, "scores": [0.0, 1.0]}'
+
+
+@pytest.mark.parametrize("bad, expect", [
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": 1, "scores": [0.0, 1.0', "not valid JSON"),
+    ('{"method": "a", "task": "mine:x", "t_star": 1, "scores": [0.0]}', r"missing field\(s\) \['episode'\]"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": 1, "scores": [0.0, NaN]}', "not valid JSON"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": 1, "scores": [0.0, 1e999]}', r"'scores'\[1\]"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": 2, "scores": [0.0, 1.0]}',
+     r"'t_star' is 2; expected a step in \[0, 2\)"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": -1, "scores": [0.0, 1.0]}', "'t_star' is -1"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": 1.5, "scores": [0.0, 1.0]}', "integer step"),
+    ('{"method": "a", "episode": "e1", "task": "oak_log", "t_star": null, "scores": [0.0]}', "group:target"),
+    ('{"method": "a", "episode": "e1", "task": "mining:x", "t_star": null, "scores": [0.0]}', "group in"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": null, "scores": []}', "non-empty list"),
+    ('{"method": "a", "episode": "e1", "task": "mine:x", "t_star": null, "scores": [true]}', r"'scores'\[0\]"),
+    (GOOD, r"duplicate \(method, episode\) = \('a', 'e0'\), first given on line 1"),
+    ('[1, 2]', "expected a JSON object"),
+])
+def test_score_file_errors_name_file_and_line(tmp_path, bad, expect):
+    path = tmp_path / "scores.jsonl"
+    path.write_text(GOOD + "\n\n" + bad + "\n")
+    with pytest.raises(ScoreFileError, match=rf"scores\.jsonl:3: .*{expect}"):
+        read_scores(path)
+
+
+# ------------------------------------------------------------------------------ E1 end to end
+from prismatic_cab.eval.e1 import evaluate_e1, method_defaults, run_e1  # noqa: E402
+
+
+def synthetic_records(split, n_per_task=6, seed=0):
+    rng = np.random.default_rng(seed)
+    tasks = ["craft:stick", "combat:cow", "mine:oak_log", "smelt:glass"]
+    out = []
+    for task in tasks:
+        for i in range(n_per_task):
+            T = 120
+            t_star = int(rng.integers(20, 80)) if i % 3 else None
+            base = rng.random(T) * 0.2
+            good, bad = base.copy(), base.copy()
+            if t_star is not None:
+                good[t_star - 2:t_star + 3] = 3.0
+                bad[t_star + 30 if task == "mine:oak_log" else t_star] = 3.0  # late on one group
+            else:
+                bad[50] = 3.0  # false completions
+            ep = f"{split}-{task}-{i}"
+            out += [ScoreRecord("cab/full", ep, task, t_star, good), ScoreRecord("binary", ep, task, t_star, bad)]
+    return out
+
+
+def test_run_e1_writes_results_table_and_frozen_calibration(tmp_path):
+    res = run_e1(synthetic_records("dev"), synthetic_records("test", seed=1), tmp_path, bootstrap=200, seed=0)
+    assert {p.name for p in tmp_path.iterdir()} == {"calibration.json", "results.json", "table.md"}
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["reference"] == "cab/full" and set(saved["methods"]) == {"cab/full", "binary"}
+    cab = saved["methods"]["cab/full"]
+    assert set(cab) == {"calibration", "dev", "test", "ci"}
+    assert set(cab["test"]) == {"tp", "fn", "fp", "tn", "precision", "recall", "f1", "false_completion",
+                                "group_f1", "r_worst"}
+    assert cab["test"]["f1"] == 1.0 and cab["test"]["r_worst"] == 0.0
+    assert set(cab["test"]["group_f1"]) == {"craft", "combat", "mine", "smelt"}
+    binary = saved["methods"]["binary"]["test"]
+    assert binary["group_f1"]["mine"] < 1.0 and binary["r_worst"] > 0.0
+    for lo, hi in (v for k, v in cab["ci"].items() if k != "group_f1"):
+        assert 0.0 <= lo <= hi <= 1.0
+    assert saved["paired"]["cab/full - binary"]["f1"]["diff"] > 0
+    table = (tmp_path / "table.md").read_text()
+    assert "| cab/full | **100.0 ± 0.0** |" in table and "F1 (Cr/Co/Mi/Sm)" in table and "cab/full - binary" in table
+    cal = CalibrationFile.load(tmp_path / "calibration.json")
+    assert cal.entry("binary").head == "binary" and cal.entry("cab/full").readout == "full"
+    assert cab["calibration"] == cal.entry("cab/full").rule.to_json() == res["methods"]["cab/full"]["calibration"]
+    # a second run refuses to overwrite the frozen calibration; test data is evaluated with it instead
+    with pytest.raises(FileExistsError, match="frozen calibration"):
+        run_e1(synthetic_records("dev"), synthetic_records("test", seed=1), tmp_path, bootstrap=10)
+    again = evaluate_e1(synthetic_records("test", seed=1), tmp_path / "calibration.json", bootstrap=200, seed=0)
+    assert again["methods"] == res["methods"]
+
+
+def test_evaluate_e1_refuses_rules_of_another_method_or_K(tmp_path):
+    run_e1(synthetic_records("dev"), synthetic_records("test", seed=1), tmp_path, bootstrap=10,
+           method_info={"cab/full": {"K": 20}})
+    test = synthetic_records("test", seed=1)
+    with pytest.raises(ValueError, match=r"methods\.cab/full\.K' is 20 .* K = 40"):
+        evaluate_e1(test, tmp_path / "calibration.json", bootstrap=10, method_info={"cab/full": {"K": 40}})
+    renamed = [ScoreRecord("hazard", r.episode, r.task, r.t_star, r.scores) for r in test if r.method == "binary"]
+    with pytest.raises(KeyError, match="no rule for method 'hazard'"):
+        evaluate_e1(renamed, tmp_path / "calibration.json", bootstrap=10)
+
+
+def test_e1_refuses_shared_or_misaligned_banks(tmp_path):
+    dev = synthetic_records("dev")
+    with pytest.raises(ValueError, match="share episode ids"):
+        run_e1(dev, dev, tmp_path / "a", bootstrap=10)
+    test = [r for r in synthetic_records("test") if not (r.method == "binary" and r.episode.endswith("-0"))]
+    with pytest.raises(ValueError, match="same episodes"):
+        run_e1(dev, test, tmp_path / "b", bootstrap=10)
+
+
+def test_method_defaults_from_names():
+    assert method_defaults("cab_tiny/after") == {"head": "bpt", "kernel": "after", "readout": "after", "K": None}
+    assert method_defaults("baseline_signed-distance")["head"] == "score"
+    assert method_defaults("signed-distance")["kernel"] == "signed_distance"
+    assert method_defaults("runs/x/hazard")["head"] == "hazard"
+    assert method_defaults("my_detector")["kernel"] == "score"
+
+
+# ------------------------------------------------------------------------------ learnable readout
+from prismatic_cab.eval.learnable_readout import LearnableReadout, fit, window_labels  # noqa: E402
+
+
+def posterior_bank(seed, n=24, T=90, V=20):
+    rng = np.random.default_rng(seed)
+    posts, t_stars = [], []
+    for i in range(n):
+        t_star = int(rng.integers(0, T)) if i % 3 else None
+        p = rng.dirichlet(np.ones(V), size=T)
+        p[:, V - 1] += 2.0  # out of window most of the time
+        if t_star is not None:
+            p[max(0, t_star - 20):t_star + 21, V // 2 - 1] += 4.0  # Hit mass inside the window
+        posts.append(p / p.sum(1, keepdims=True))
+        t_stars.append(t_star)
+    return posts, t_stars
+
+
+def test_learnable_readout_separates_a_separable_case_and_is_frozen():
+    posts, t_stars = posterior_bank(0)
+    r = fit(posts, t_stars, steps=80, seed=0)
+    test_posts, test_t = posterior_bank(1)  # fresh episodes never given to fit
+    for P, t in zip(test_posts, test_t):
+        s = r(P)
+        assert s.shape == (len(P),) and ((0 <= s) & (s <= 1)).all()
+        np.testing.assert_array_equal(s > 0.5, window_labels(len(P), t) > 0)
+    assert r(test_posts[0][0]).shape == ()
+    again = LearnableReadout.from_json(json.loads(json.dumps(r.to_json())))
+    np.testing.assert_array_equal(again(test_posts[1]), r(test_posts[1]))
+    assert r.trained_on["n_episodes"] == 24 and len(r.trained_on["fingerprint"]) == 64
+
+
+def test_learnable_readout_depends_only_on_what_it_is_given():
+    posts, t_stars = posterior_bank(2, n=9)
+    a = fit(posts, t_stars, steps=20, seed=3)
+    fit(*posterior_bank(5, n=9), steps=20, seed=3)  # fitting on other data in between changes nothing
+    b = fit(posts, t_stars, steps=20, seed=3)
+    np.testing.assert_array_equal(a.W1, b.W1)
+    assert a.trained_on == b.trained_on
+    c = fit(*posterior_bank(5, n=9), steps=20, seed=3)
+    assert c.trained_on["fingerprint"] != a.trained_on["fingerprint"]
+    with pytest.raises(ValueError, match="inside and outside"):
+        fit([posts[0]], [None], steps=1)
+    with pytest.raises(ValueError, match="input size"):
+        a(np.ones((3, 7)))
+    with pytest.raises(ValueError, match="shapes"):
+        LearnableReadout.from_json({**a.to_json(), "hidden": 5})

@@ -1,0 +1,219 @@
+"""E1 from score streams: calibrate every method on dev, evaluate the frozen rules on test, CIs, Table 1.
+
+Why two entry points: ``run_e1`` is the only place a rule is chosen (dev bank -> calibration.json);
+``evaluate_e1`` takes a frozen ``calibration.json`` and has no way to recalibrate, so a test run
+cannot leak test data into (theta, L). Both are pure functions of score records (``scores_io``):
+they evaluate any detector, not just this stack's exports.
+
+Outputs (``out_dir``): ``calibration.json`` (``calibration.CalibrationFile``), ``results.json`` and
+``table.md``. ``results.json``: ``{"delta", "n_bootstrap", "seed", "n_episodes", "groups",
+"reference", "methods": {m: {"calibration": {kernel, theta, L, H}, "dev": {...}, "test": {tp, fn,
+fp, tn, precision, recall, f1, false_completion, group_f1 {g: f1}, r_worst}, "ci": {metric: [lo,
+hi], "group_f1": {g: [lo, hi]}}}}, "paired": {"ref - m": {metric: {"diff", "ci"}}}}``; every rate
+is a fraction in [0, 1], undefined values are null.
+
+Choices where the issue is silent (written down here):
+- A method's kernel / head come from its name unless ``method_info`` says otherwise: ``NAME/k``
+  with k a BPT readout -> head "bpt", kernel k; a baseline score name (binary, hazard, progress,
+  signed_distance, also as ``NAME/...`` or with "-") -> that head; anything else -> head and
+  kernel "score" (a detector's own per-step score). K is null unless given.
+- The reference of the paired differences is ``reference_method`` or else the first method whose
+  name ends in "/full" (None: no paired section). Differences are reference minus each other.
+- All methods must score the same test episodes with the same task and t* (E1's shared bank);
+  episodes are aligned by id. Dev and test must not share an episode id.
+- ``run_e1`` refuses to overwrite an existing ``out_dir/calibration.json`` (a frozen rule)
+  unless ``recalibrate=True``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from prismatic_cab.eval.bootstrap import DEFAULT_REPLICATES, bootstrap_e1, format_pm
+from prismatic_cab.eval.calibration import (
+    DEFAULT_L_GRID,
+    CalibrationEntry,
+    CalibrationFile,
+    calibrate,
+)
+from prismatic_cab.eval.metrics import DELTA, GROUPS, E1Indicators, e1_summary, episode_indicators
+from prismatic_cab.eval.scores_io import ScoreRecord, group_by_method, read_scores
+from prismatic_cab.eval.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
+from prismatic_cab.util.io import atomic_write_json, atomic_write_text
+
+CALIBRATION_FILE = "calibration.json"
+RESULTS_FILE = "results.json"
+TABLE_FILE = "table.md"
+_GROUP_ABBREV = {"craft": "Cr", "combat": "Co", "mine": "Mi", "smelt": "Sm"}
+
+
+def method_defaults(method: str) -> dict:
+    """head / kernel / readout / K implied by a method's name (see the module docstring)."""
+    last = method.rsplit("/", 1)[-1]
+    if "/" in method and last in BPT_READOUTS:
+        return {"head": "bpt", "kernel": last, "readout": last, "K": None}
+    for part in (last.replace("-", "_"), method.replace("-", "_")):
+        if part in BASELINE_SCORES:
+            return {"head": part, "kernel": part, "readout": None, "K": None}
+    return {"head": EXTERNAL_SCORE, "kernel": EXTERNAL_SCORE, "readout": None, "K": None}
+
+
+def _info(method: str, method_info: Mapping[str, Mapping] | None) -> dict:
+    info = method_defaults(method)
+    info.update(dict((method_info or {}).get(method, {})))
+    return info
+
+
+def _records(x: Sequence[ScoreRecord] | str | Path) -> list[ScoreRecord]:
+    return read_scores(x) if isinstance(x, (str, Path)) else list(x)
+
+
+def calibrate_methods(dev_records: Sequence[ScoreRecord], *, L_grid: Sequence[int] = DEFAULT_L_GRID,
+                      delta: int = DELTA, method_info: Mapping[str, Mapping] | None = None,
+                      H: int = 0) -> CalibrationFile:
+    """One frozen rule per method from its dev score streams."""
+    out = CalibrationFile(delta=delta)
+    for method, recs in group_by_method(dev_records).items():
+        info = _info(method, method_info)
+        cal = calibrate([r.scores for r in recs], [r.t_star for r in recs], info["kernel"], L_grid=L_grid,
+                        delta=delta, H=H)
+        out.add(CalibrationEntry(method, cal.rule, info["head"], info.get("K"), info.get("readout"), cal.dev,
+                                 cal.grid, info.get("learnable")))
+    return out
+
+
+def _aligned(by_method: Mapping[str, list[ScoreRecord]]) -> tuple[list[str], list[str], list[int | None]]:
+    """Episode ids, tasks and t* of the shared test bank; refuses methods on different banks."""
+    methods = list(by_method)
+    first = by_method[methods[0]]
+    episodes = sorted(r.episode for r in first)
+    meta = {r.episode: (r.task, r.t_star) for r in first}
+    for m in methods[1:]:
+        mine = {r.episode: (r.task, r.t_star) for r in by_method[m]}
+        if set(mine) != set(meta):
+            missing, extra = sorted(set(meta) - set(mine))[:5], sorted(set(mine) - set(meta))[:5]
+            raise ValueError(f"method {m!r} is not scored on the same episodes as {methods[0]!r} "
+                             f"(missing e.g. {missing}, extra e.g. {extra}); E1 needs one shared bank")
+        bad = [e for e in episodes if mine[e] != meta[e]][:5]
+        if bad:
+            raise ValueError(f"methods {methods[0]!r} and {m!r} disagree on the task or t* of episodes {bad}")
+    return episodes, [meta[e][0] for e in episodes], [meta[e][1] for e in episodes]
+
+
+def default_reference(methods: Sequence[str]) -> str | None:
+    return next((m for m in methods if m.endswith("/full")), None)
+
+
+def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: CalibrationFile | str | Path,
+                out_dir: str | Path | None = None, *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0,
+                reference_method: str | None = None, method_info: Mapping[str, Mapping] | None = None) -> dict:
+    """Evaluate frozen rules on test score streams (no recalibration possible); writes results if ``out_dir``."""
+    cal = calibration if isinstance(calibration, CalibrationFile) else CalibrationFile.load(calibration)
+    by_method = group_by_method(_records(test_records))
+    if not by_method:
+        raise ValueError("no test score records to evaluate")
+    methods = list(by_method)
+    rules: dict[str, SwitchRule] = {}
+    for m in methods:
+        if method_info is not None and m in method_info:
+            info = _info(m, method_info)
+            rules[m] = cal.rule_for(m, info["head"], info.get("K"), info.get("readout"))
+        else:
+            rules[m] = cal.entry(m).rule
+    episodes, tasks, t_stars = _aligned(by_method)
+    indicators = {}
+    for m in methods:
+        rec = {r.episode: r for r in by_method[m]}
+        rows = [episode_indicators(triggers(rec[e].scores, rules[m]), rec[e].t_star, cal.delta) for e in episodes]
+        arr = np.array(rows, dtype=bool).reshape(len(episodes), 3)
+        indicators[m] = E1Indicators(arr[:, 0], arr[:, 1], arr[:, 2], np.asarray(tasks, dtype=object))
+    reference = reference_method if reference_method is not None else default_reference(methods)
+    boot = bootstrap_e1(indicators, bootstrap, seed, reference)
+    results = {"delta": cal.delta, "n_bootstrap": int(bootstrap), "seed": seed, "n_episodes": len(episodes),
+               "n_events": int(sum(t is not None for t in t_stars)), "groups": boot["groups"],
+               "reference": reference, "calibration_file": str(cal.path) if cal.path else None,
+               "methods": {}, "paired": boot["paired"]}
+    for m in methods:
+        summary = e1_summary(indicators[m])
+        point = boot["methods"][m]["point"]
+        test = {k: summary[k] for k in ("tp", "fn", "fp", "tn")}
+        test.update({k: point[k] for k in ("precision", "recall", "f1", "false_completion")})
+        test["group_f1"], test["r_worst"] = point["group_f1"], point["r_worst"]
+        results["methods"][m] = {"calibration": rules[m].to_json(), "dev": cal.entry(m).dev, "test": test,
+                                 "ci": boot["methods"][m]["ci"]}
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        atomic_write_json(out_dir / RESULTS_FILE, results)
+        atomic_write_text(out_dir / TABLE_FILE, e1_table(results))
+    return results
+
+
+def run_e1(dev_records: Sequence[ScoreRecord] | str | Path, test_records: Sequence[ScoreRecord] | str | Path,
+           out_dir: str | Path, *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0,
+           L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, reference_method: str | None = None,
+           method_info: Mapping[str, Mapping] | None = None, recalibrate: bool = False) -> dict:
+    """Calibrate on dev, freeze to ``out_dir/calibration.json``, evaluate on test (results.json, table.md)."""
+    out_dir = Path(out_dir)
+    cal_path = out_dir / CALIBRATION_FILE
+    if cal_path.exists() and not recalibrate:
+        raise FileExistsError(f"{cal_path} already holds a frozen calibration; evaluate test scores with "
+                              f"evaluate_e1(..., calibration={str(cal_path)!r}) or pass recalibrate=True")
+    dev, test = _records(dev_records), _records(test_records)
+    shared = sorted({r.episode for r in dev} & {r.episode for r in test})
+    if shared:
+        raise ValueError(f"dev and test share episode ids {shared[:5]} ({len(shared)} in all); "
+                         f"calibration must not see test episodes")
+    cal = calibrate_methods(dev, L_grid=L_grid, delta=delta, method_info=method_info)
+    cal.save(cal_path)
+    return evaluate_e1(test, cal, out_dir, bootstrap=bootstrap, seed=seed, reference_method=reference_method,
+                       method_info=method_info)
+
+
+def _bold_if(text: str, best: bool) -> str:
+    return f"**{text}**" if best else text
+
+
+def e1_table(results: Mapping) -> str:
+    """Markdown table shaped like the paper's Table 1 (E1 columns), percent with ± half-widths."""
+    methods = results["methods"]
+    groups = [g for g in GROUPS if g in results["groups"]] + [g for g in results["groups"] if g not in GROUPS]
+    label = "/".join(_GROUP_ABBREV.get(g, g) for g in groups)
+
+    def best(metric, pick):
+        vals = [v["test"][metric] for v in methods.values() if v["test"][metric] is not None]
+        return pick(vals) if vals else None
+
+    best_f1, best_fc, best_r = best("f1", max), best("false_completion", min), best("r_worst", min)
+    lines = [f"E1 on {results['n_episodes']} test episodes ({results['n_events']} with an event), Δ = "
+             f"{results['delta']}; 95% hierarchical-bootstrap CIs ({results['n_bootstrap']} replicates) as ± "
+             f"half-width; single global (θ, L) per method calibrated on dev.", "",
+             f"| Method | E1: F1↑ | E1: FP↓ | E1: F1 ({label})↑ | E1: R_worst↓ | θ | L |",
+             "|---|---|---|---|---|---|---|"]
+    for m, v in methods.items():
+        t, ci = v["test"], v["ci"]
+        gf = "/".join(format_pm(t["group_f1"].get(g)) if g in t["group_f1"] else "—" for g in groups)
+        lines.append("| " + " | ".join([
+            m, _bold_if(format_pm(t["f1"], ci["f1"]), t["f1"] == best_f1),
+            _bold_if(format_pm(t["false_completion"], ci["false_completion"]),
+                     t["false_completion"] is not None and t["false_completion"] == best_fc),
+            gf, _bold_if(format_pm(t["r_worst"], ci["r_worst"]), t["r_worst"] is not None and t["r_worst"] == best_r),
+            f"{v['calibration']['theta']:.4g}", str(v["calibration"]["L"])]) + " |")
+    if results.get("paired"):
+        lines += ["", f"Paired differences (percentage points, same resampled episodes): {results['reference']} "
+                      "minus each method; [2.5, 97.5] percentiles.", "",
+                  "| Difference | ΔF1 | ΔFP | ΔR_worst |", "|---|---|---|---|"]
+        for name, d in results["paired"].items():
+            cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst")]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _diff_cell(d: Mapping) -> str:
+    if d["diff"] is None:
+        return "n/a"
+    lo, hi = d["ci"]
+    ci = f" [{lo * 100:+.1f}, {hi * 100:+.1f}]" if lo is not None and hi is not None else ""
+    return f"{d['diff'] * 100:+.1f}{ci}"

@@ -1,0 +1,107 @@
+"""E2 summary: closed-loop rates per (export, switching) with hierarchical-bootstrap CIs, and Table 2.
+
+Why separate from the runner: the E2 runner appends one record per finished episode; this
+module turns any set of those records into the reported numbers, so a resumed or merged run is
+summarised the same way. Formulas live in ``metrics`` (``e2_indicators``); resampling in
+``bootstrap`` (episodes within each task tuple, per-tuple counts fixed).
+
+Entry: ``{"export", "switching", "how", "single_sr", "composite_sr", "sr2_given_1", "premature",
+"overrun", "hit", "n_episodes", "n_single", "n_composite", "n_timed", "ci": {metric: [lo, hi]}}``,
+fractions in [0, 1], null where undefined (e.g. composite rates of a single-task-only run).
+
+Choices where the issue is silent (written down here):
+- Entries are in order of first appearance of their (export, switching) pair; each pair is
+  bootstrapped with its own seed-derived replicates (different rollouts are not paired).
+- ``how`` maps an export to True (How-ON) / False (How-OFF); a record's own ``how`` field is used
+  when the mapping does not name its export. The When x How table (paper Table 2) is written
+  only when both How variants are present; rows are FS before CD, OFF before ON.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from prismatic_cab.eval.bootstrap import DEFAULT_REPLICATES, ci_pair, format_pm, percentile_ci, replicate_weights
+from prismatic_cab.eval.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators
+
+_SWITCHING_ORDER = {"fs": 0, "cd": 1}
+_SWITCHING_LABEL = {"fs": "FS", "cd": "CD", "off": "OFF"}
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return None if np.isnan(x) else x
+
+
+def summarize_entry(records: Sequence[Mapping], n_boot: int = DEFAULT_REPLICATES, seed: int = 0,
+                    delta: int = DELTA) -> dict:
+    """Rates, counts and CIs of one (export, switching) run."""
+    ind = e2_indicators(records, delta)
+    counts = ind.counts()
+    point = e2_from_counts(counts)
+    reps = e2_from_counts(replicate_weights(ind.strata, n_boot, seed).astype(np.float64) @ ind.columns)
+    out = {m: _num(point[m]) for m in E2_METRICS}
+    out.update({"n_episodes": len(records), "n_single": int(counts[1]), "n_composite": int(counts[3]),
+                "n_timed": int(counts[7])})
+    ci = {}
+    for m in E2_METRICS:
+        lo, hi = percentile_ci(reps[m])
+        ci[m] = ci_pair(lo, hi)
+    out["ci"] = ci
+    return out
+
+
+def summarize_e2(episodes: Sequence[Mapping], bootstrap: int = DEFAULT_REPLICATES, seed: int = 0, *,
+                 delta: int = DELTA, how: Mapping[str, bool] | None = None) -> dict:
+    """``{"entries": [...], "table_md": str}`` over episode records with ``export`` and ``switching``."""
+    runs: dict[tuple[str, str], list[Mapping]] = {}
+    for i, r in enumerate(episodes):
+        for field in ("export", "switching"):
+            if field not in r:
+                raise ValueError(f"episode record {i}: missing field {field!r}")
+        runs.setdefault((str(r["export"]), str(r["switching"])), []).append(r)
+    entries = []
+    for k, ((export, switching), recs) in enumerate(runs.items()):
+        flag = (how or {}).get(export, recs[0].get("how"))
+        entry = {"export": export, "switching": switching, "how": None if flag is None else bool(flag)}
+        entry.update(summarize_entry(recs, bootstrap, seed + k, delta))
+        entries.append(entry)
+    return {"entries": entries, "table_md": e2_table(entries), "n_bootstrap": int(bootstrap), "seed": seed,
+            "delta": delta}
+
+
+def _cell(entry: Mapping, metric: str, best: float | None) -> str:
+    text = format_pm(entry[metric], entry["ci"][metric])
+    return f"**{text}**" if best is not None and entry[metric] == best else text
+
+
+def _best(entries: Sequence[Mapping], metric: str, pick) -> float | None:
+    vals = [e[metric] for e in entries if e[metric] is not None]
+    return pick(vals) if vals else None
+
+
+def e2_table(entries: Sequence[Mapping]) -> str:
+    """All entries (Single / Composite / SR_{2|1} / timing), then the When x How table when both How are present."""
+    lower_better = {"premature", "overrun"}
+    bests = {m: _best(entries, m, min if m in lower_better else max) for m in E2_METRICS}
+    lines = ["| Export | Switching | How | Single-SR↑ | Composite-SR↑ | SR_{2|1}↑ | Premature↓ | Overrun↓ | Hit↑ "
+             "| Episodes |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for e in entries:
+        how = "—" if e["how"] is None else ("ON" if e["how"] else "OFF")
+        lines.append(f"| {e['export']} | {_SWITCHING_LABEL.get(e['switching'], e['switching'])} | {how} | "
+                     + " | ".join(_cell(e, m, bests[m]) for m in E2_METRICS) + f" | {e['n_episodes']} |")
+    flags = {e["how"] for e in entries if e["switching"] in _SWITCHING_ORDER}
+    if {True, False} <= flags:
+        rows = sorted((e for e in entries if e["switching"] in _SWITCHING_ORDER and e["how"] is not None),
+                      key=lambda e: (_SWITCHING_ORDER[e["switching"]], e["how"]))
+        cols = ("composite_sr", "sr2_given_1", "premature", "overrun")
+        b = {m: _best(rows, m, min if m in lower_better else max) for m in cols}
+        lines += ["", "When (Switching) x How (Conditioning), E2 composite execution:", "",
+                  "| Switching | How | Composite-SR↑ | SR_{2|1}↑ | Premature↓ | Overrun↓ |",
+                  "|---|---|---|---|---|---|"]
+        for e in rows:
+            lines.append(f"| {_SWITCHING_LABEL[e['switching']]} | {'ON' if e['how'] else 'OFF'} | "
+                         + " | ".join(_cell(e, m, b[m]) for m in cols) + " |")
+    return "\n".join(lines) + "\n"

@@ -3,7 +3,8 @@ sprites for mobs and dropped items, the crosshair, HUD (hotbar with counts, heal
 
 Geometry matches a 640x360 view at 70 degrees horizontal FOV; other sizes render the same view
 stretched (as the model's 224x224 input is a resize of 640x360). HUD and GUI layers are cached
-and redrawn only when what they show changes.
+and redrawn only when what they show changes (the GUI panel is one dense rectangle); the walls are
+reused while nothing they show has moved (e.g. while a screen is open).
 """
 
 from __future__ import annotations
@@ -50,8 +51,12 @@ class Renderer:
         tex = np.concatenate([tex, np.stack(cracked)])
         levels = np.linspace(0, 1, _LEVELS)[:, None, None, None, None]
         self.tex_shaded = pack((tex[None].astype(np.float32) * levels).astype(np.uint8).reshape(-1, 3))
-        self._k = np.arange(int(MAX_DIST) + 2)[None, :]
+        self._k3 = np.arange(int(MAX_DIST) + 2)[None, None, :]
+        self._k3_plus1 = self._k3 + 1
+        self._pad = int(MAX_DIST) + 4
+        self._grid_src, self._grid_pad = None, None
         self.rows = np.arange(height)[:, None]
+        self.rows_f32 = self.rows.astype(np.float32)
         span = 3 * height
         t = np.linspace(0, 1, span)[:, None]
         sky = SKY_TOP * (1 - t) + SKY_BOTTOM * t
@@ -60,21 +65,31 @@ class Renderer:
         self._span = span
         self._hud_key, self._hud = None, None
         self._gui_key, self._gui = None, None
+        self._walls_key, self._walls_canvas, self._walls_depth = None, None, None
+        self._grid_version = 0
 
     # --- scene -----------------------------------------------------------------------------------
     def render(self, env, cursor: bool = True) -> np.ndarray:
         p = self.player = env.player
         horizon = self.h / 2 - math.tan(math.radians(p.pitch)) * self.fy + (2 if p.jump else 0) * self.h / 90
-        start = int(np.clip(self._span - round(horizon), 0, 2 * self._span - self.h))
-        canvas = np.empty((self.h, self.w), dtype=np.uint32)
-        canvas[:] = self._bg[start:start + self.h][:, None]
-        depth = self._walls(canvas, env, horizon)
+        self._padded(env.grid)
+        key = (p.x, p.z, p.yaw, horizon, env.mining, self._grid_version)
+        if key == self._walls_key:  # nothing that the walls show moved (e.g. a GUI is open): reuse them
+            canvas, depth = self._walls_canvas.copy(), self._walls_depth
+        else:
+            start = int(np.clip(self._span - round(horizon), 0, 2 * self._span - self.h))
+            canvas = np.empty((self.h, self.w), dtype=np.uint32)
+            canvas[:] = self._bg[start:start + self.h][:, None]
+            depth = self._walls(canvas, env, horizon)
+            if env.gui is not None:  # the player stands still while a screen is open: worth keeping
+                self._walls_key, self._walls_canvas, self._walls_depth = key, canvas.copy(), depth
         self._sprites(canvas, env, horizon, depth)
         self._crosshair(canvas)
-        flat = canvas.reshape(-1)
-        layers = [self._hud_layer(env)] + ([self._gui_layer(env)] if env.gui is not None else [])
-        for idx, values in layers:
-            flat[idx] = values
+        idx, values = self._hud_layer(env)
+        canvas.reshape(-1)[idx] = values
+        if env.gui is not None:
+            rows, cols, block = self._gui_layer(env)
+            canvas[rows, cols] = block
         rgba = canvas.view(np.uint8).reshape(self.h, self.w, 4)
         img = np.empty((self.h, self.w, 3), np.uint8)
         for c in range(3):  # per-channel copies are ~5x faster than one strided (h, w, 3) copy
@@ -83,39 +98,54 @@ class Renderer:
             draw_cursor(img, env.gui.cursor[0], env.gui.cursor[1], source_size=(640, 360))
         return img
 
+    def _padded(self, grid: np.ndarray) -> np.ndarray:
+        """The grid with a bedrock margin wide enough for every crossing of a MAX_DIST ray (flat), cached."""
+        if self._grid_src is None or not np.array_equal(self._grid_src, grid):
+            self._grid_src = grid.copy()
+            self._grid_version += 1
+            self._grid_pad = np.pad(grid, self._pad, constant_values=grid[0, 0]).reshape(-1)
+            side = grid.shape[1] + 2 * self._pad   # flat = i * side + j; "along" is i for x-crossings
+            self._mult_along = np.array([side, 1])[None, :, None]
+            self._mult_cross = np.array([1, side])[None, :, None]
+        return self._grid_pad
+
     def _walls(self, img: np.ndarray, env, horizon: float) -> np.ndarray:
-        """Cast all columns at once: every grid-line crossing of every ray is tested in one gather."""
-        p, grid = self.player, env.grid
+        """Cast all columns at once: every grid-line crossing of every ray is tested in one gather.
+
+        Arrays are (W, 2, K): column, which lines are crossed (x = const, z = const), k-th crossing.
+        """
+        p = self.player
+        gpad, P = self._padded(env.grid), self._pad
+        side = env.grid.shape[1] + 2 * P
         yaw = math.radians(p.yaw)
-        dx = math.cos(yaw) - math.sin(yaw) * self.camera_x
-        dz = math.sin(yaw) + math.cos(yaw) * self.camera_x
-        x0, z0 = int(math.floor(p.x)), int(math.floor(p.z))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_x, inv_z = np.abs(1.0 / dx), np.abs(1.0 / dz)
-            sx, sz = np.where(dx > 0, 1, -1), np.where(dz > 0, 1, -1)
-            first_x = np.where(dx > 0, x0 + 1 - p.x, p.x - x0) * inv_x
-            first_z = np.where(dz > 0, z0 + 1 - p.z, p.z - z0) * inv_z
-            k = self._k
-            dist_x = first_x[:, None] + k * inv_x[:, None]            # (W, K): crossing of x = const lines
-            dist_z = first_z[:, None] + k * inv_z[:, None]
-            cx_i = x0 + sx[:, None] * (k + 1)
-            cx_j = np.floor(p.z + dz[:, None] * dist_x).astype(np.int64)
-            cz_j = z0 + sz[:, None] * (k + 1)
-            cz_i = np.floor(p.x + dx[:, None] * dist_z).astype(np.int64)
-        n = grid.shape[0] - 1
-        dist = np.concatenate([dist_x, dist_z], 1)
-        ci = np.concatenate([cx_i, cz_i], 1).clip(0, n)
-        cj = np.concatenate([cx_j, cz_j], 1).clip(0, n)
-        cells = grid[ci, cj]
-        dist = np.where((cells > 0) & (dist < MAX_DIST), dist, np.inf)
-        first = dist.argmin(1)
+        c, s = math.cos(yaw), math.sin(yaw)
+        dirs = np.empty((self.w, 2))
+        dirs[:, 0] = c - s * self.camera_x
+        dirs[:, 1] = s + c * self.camera_x
+        pos = np.array([p.x, p.z])
+        base = np.floor(pos)
+        k = self._k3
+        with np.errstate(divide="ignore"):
+            inv = np.abs(1.0 / dirs)
+        forward = dirs > 0
+        first = np.where(forward, base + 1 - pos, pos - base) * inv
+        dist = first[:, :, None] + k * inv[:, :, None]
+        along = np.where(forward, 1, -1)[:, :, None] * self._k3_plus1 + (base.astype(np.intp) + P)[None, :, None]
+        # the crossed line's other coordinate, shifted by P so that truncation is floor (all positive)
+        cross = (pos[::-1] + P)[None, :, None] + dirs[:, ::-1, None] * np.minimum(dist, MAX_DIST + 1)
+        flat = along * self._mult_along + cross.astype(np.intp) * self._mult_cross
+        cells = gpad[flat]
+        dist = np.where(cells > 0, dist, np.inf).reshape(self.w, -1)
+        first = dist.argmin(1)  # the nearest solid crossing; a hit only if nearer than MAX_DIST
         cols = self.cols
         d = dist[cols, first]
-        hit = np.isfinite(d)
+        hit = d < MAX_DIST
         d = np.where(hit, d, MAX_DIST)
-        block = np.where(hit, cells[cols, first], 0).astype(np.int64)
-        z_side = first >= self._k.shape[1]
-        self.hit_cell = (ci[cols, first], cj[cols, first])
+        block = np.where(hit, cells.reshape(self.w, -1)[cols, first], 0).astype(np.int64)
+        z_side = first >= k.shape[2]
+        hit_flat = flat.reshape(self.w, -1)[cols, first]
+        self.hit_cell = (hit_flat // side - P, hit_flat % side - P)
+        dx, dz = dirs[:, 0], dirs[:, 1]
         hx, hz = p.x + dx * d, p.z + dz * d
         u = ((np.where(z_side, hx, hz) % 1.0) * TEX).astype(np.int64).clip(0, TEX - 1)
         scale = self.fy / np.maximum(d, 1e-3)
@@ -134,12 +164,17 @@ class Renderer:
             stage = min(9, int(progress / max(hardness, 1) * 10))
             on_target = (self.hit_cell[0] == mining_cell[0]) & (self.hit_cell[1] == mining_cell[1]) & hit
             block = np.where(on_target, self._crack_base * (stage + 1) + block, block)
-        rows = self.rows[lo:hi]
-        v = ((rows - top) * (TEX / np.maximum(bottom - top, 1e-6))).astype(np.int64)
-        inside = (v >= 0) & (v < TEX) & hit
-        index = ((level * self._nblocks + block) * TEX + v.clip(0, TEX - 1)) * TEX + u
-        region = img[lo:hi]
-        np.copyto(region, self.tex_shaded[index], where=inside)
+        # per pixel: texel row v = trunc((row - top) * TEX / height) in float32/int32, in place; columns
+        # without a hit get a far-away top so that v < 0 there (outside); the unsigned view tests 0 <= v < TEX
+        col_top = np.where(hit, top, 1e6).astype(np.float32)
+        v = self.rows_f32[lo:hi] - col_top
+        v *= (TEX / np.maximum(bottom - top, 1e-6)).astype(np.float32)
+        v = v.astype(np.int32)
+        inside = v.view(np.uint32) < TEX
+        v &= TEX - 1
+        v *= TEX
+        v += (((level * self._nblocks + block) * TEX) * TEX + u).astype(np.int32)
+        np.copyto(img[lo:hi], self.tex_shaded[v], where=inside)
         return np.where(hit, d, MAX_DIST)
 
     def _sprites(self, img: np.ndarray, env, horizon: float, depth: np.ndarray) -> None:
@@ -272,7 +307,9 @@ class Renderer:
             icon = (rect[0] + 8, rect[1] + 8, rect[2] - 8, rect[3] - 8)
             self._box(rgb, mask, icon, ITEM_COLORS.get(item, (200, 200, 200)))
             self._number(rgb, mask, n, rect[2] - 22, rect[3] - 16)
-        self._gui_key, self._gui = key, self._sparse(rgb, mask, 0)
+        (x0, y0), (x1, y1) = self._px(G.PANEL[0], G.PANEL[1]), self._px(G.PANEL[2], G.PANEL[3])
+        assert mask[y0:y1, x0:x1].all() and mask.sum() == (y1 - y0) * (x1 - x0), "GUI drawn outside its panel"
+        self._gui_key, self._gui = key, (slice(y0, y1), slice(x0, x1), pack(rgb[y0:y1, x0:x1]))
         return self._gui
 
 

@@ -4,12 +4,12 @@ An example is the F frames ending at t (earlier frames padded with the segment's
 one instruction paraphrase (chosen from (seed, segment, t)), and the C-step chunk targets
 t..t+C-1: button/mouse ids, BPT labels, the signed distance d = t - t* for the baselines, and a
 step mask for steps past the segment. Reads use the shard indexes' byte ranges (two seeks, no
-tar scan); a corrupt sample raises ``ShardError`` naming the shard and the key.
+tar scan), from a local folder or an fsspec URL (``data/shards/storage.py``); a corrupt sample
+raises ``ShardError`` naming the shard and the key.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import zlib
 from pathlib import Path
@@ -19,6 +19,7 @@ import torch
 
 from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.data.shards.format import decode_jpeg, load_npy
+from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.models.text import TextTokenizer
 
@@ -28,26 +29,26 @@ class ShardError(RuntimeError):
 
 
 def load_manifest(root: str | Path) -> dict:
-    path = Path(root) / "manifest.json"
-    if not path.is_file():
+    folder = ShardFolder(root)
+    if not folder.exists("manifest.json"):
         raise FileNotFoundError(f"no manifest.json in {root} (run vla_scripts/build_shards.py first)")
-    return json.loads(path.read_text())
+    return folder.read_json("manifest.json")
 
 
 class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True) -> None:
-        self.root = Path(root)
+        self.folder = ShardFolder(root)
         manifest = load_manifest(root)
         if manifest["build"]["frame_size"] != frame_size:
-            raise ValueError(f"{self.root / 'manifest.json'}: frames are {manifest['build']['frame_size']}px, "
+            raise ValueError(f"{self.folder.path('manifest.json')}: frames are {manifest['build']['frame_size']}px, "
                              f"the model expects {frame_size}px")
         self.tokenizer, self.num_frames, self.chunk_len = tokenizer, num_frames, chunk_len
         self.vocab, self.max_text_len, self.seed = BPTVocab(bpt_window), max_text_len, seed
         self.segments: list[dict] = []
         for shard in manifest["shards"]:
-            index = json.loads((self.root / shard["index"]).read_text())
+            index = self.folder.read_json(shard["index"])
             for sample in index["samples"]:
                 if sample["meta"]["split"] == split:
                     self.segments.append({"shard": shard["name"], **sample})
@@ -67,17 +68,17 @@ class CropDataset(torch.utils.data.Dataset):
         return len(self.examples)
 
     def _read(self, seg: dict, member: str, lo: int = 0, hi: int | None = None) -> bytes:
-        if os.getpid() != self._pid:  # a forked worker must not share file offsets with its parent
+        if os.getpid() != self._pid:  # a forked worker shares no file offsets or HTTP sessions with its parent
             self._files, self._pid = {}, os.getpid()
+            self.folder = ShardFolder(self.folder.root)
         handle = self._files.get(seg["shard"])
         if handle is None:
-            handle = self._files[seg["shard"]] = open(self.root / seg["shard"], "rb")
+            handle = self._files[seg["shard"]] = self.folder.open(seg["shard"])
         offset, size = seg["members"][member]
         hi = size if hi is None else hi
-        handle.seek(offset + lo)
-        data = handle.read(hi - lo)
+        data = handle.read(offset + lo, hi - lo)
         if len(data) != hi - lo:
-            raise ShardError(f"{self.root / seg['shard']}: sample {seg['key']}: {member} is truncated")
+            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: {member} is truncated")
         return data
 
     def _actions(self, s: int, seg: dict) -> np.ndarray:
@@ -102,7 +103,7 @@ class CropDataset(torch.utils.data.Dataset):
         except ShardError:
             raise
         except Exception as err:  # PIL / numpy decoding errors
-            raise ShardError(f"{self.root / seg['shard']}: sample {seg['key']}: corrupt data ({err})") from err
+            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: corrupt data ({err})") from err
         steps = t + np.arange(self.chunk_len)
         valid = steps < meta["stop"]
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]

@@ -111,6 +111,16 @@ def test_false_completion_beats_smaller_L_end_to_end():
     assert cal.rule.L == 2 and cal.rule.theta == 2.0 and cal.dev["fp"] == 0
 
 
+def test_calibration_window_edges_are_inclusive_at_delta_and_exclusive_beyond():
+    T, t_star, D = 100, 50, 20
+    at_edges = calibrate([spike(T, t_star + D, 1.0), spike(T, t_star - D, 1.0), np.zeros(T)],
+                         [t_star, t_star, None], "full", L_grid=(1,))
+    assert at_edges.rule.theta == 1.0 and at_edges.dev["tp"] == 2 and at_edges.dev["fp"] == 0
+    beyond = calibrate([spike(T, t_star + D + 1, 1.0), spike(T, t_star - D - 1, 1.0)], [t_star, t_star], "full",
+                       L_grid=(1,))
+    assert beyond.rule.theta == 0.0  # a spike at t* +- (Delta + 1) is never a hit; only theta = 0 reaches the window
+
+
 def test_banks_without_events_or_without_no_event_episodes_still_calibrate():
     T = 40
     only_none = calibrate([spike(T, 5, 1.0), spike(T, 6, 3.0)], [None, None], "binary", L_grid=(1,))

@@ -83,16 +83,46 @@ def build_paligemma(cfg: BackboneConfig, device: torch.device | str | None = Non
 
 
 def _load_pretrained(cfg: PaliGemma3BConfig, device: torch.device) -> PaliGemmaForConditionalGeneration:
+    """The plain (single-process, full model) load; sharded training uses ``training/sharded_load.py``."""
     source = cfg.pretrained
     local = Path(source).expanduser()
     model = PaliGemmaForConditionalGeneration.from_pretrained(
         str(local) if local.is_dir() else source, attn_implementation=cfg.attn_implementation, dtype=torch.float32,
+        local_files_only=cfg.local_files_only,
     ).to(device)
-    for field, getter in _CHECKED_SHAPES.items():
-        if getter(model.config) != getattr(cfg, field):
-            raise ValueError(f"checkpoint {source}: {field} is {getter(model.config)}, config expects "
-                             f"model.backbone.{field}={getattr(cfg, field)}")
+    check_checkpoint_config(model.config, cfg, source)
     return model
+
+
+def check_checkpoint_config(hf_config: PaliGemmaConfig, cfg: PaliGemma3BConfig, source: str) -> None:
+    """Refuse a checkpoint whose shapes differ from the config, naming the field."""
+    for field, getter in _CHECKED_SHAPES.items():
+        if getter(hf_config) != getattr(cfg, field):
+            raise ValueError(f"checkpoint {source}: {field} is {getter(hf_config)}, config expects "
+                             f"model.backbone.{field}={getattr(cfg, field)}")
+
+
+# what a sharded load needs from a hub snapshot (weights, configs, tokenizer)
+_SNAPSHOT_PATTERNS = ["*.json", "*.safetensors", "*.model", "*.txt"]
+
+
+def pretrained_folder(cfg: PaliGemma3BConfig, download: bool) -> Path:
+    """The local folder of ``model.backbone.pretrained``: the folder itself, or the hub snapshot in the HF cache.
+
+    ``download`` False only looks in the cache (the other ranks of a node, after its local rank 0
+    downloaded); ``model.backbone.local_files_only`` never downloads at all.
+    """
+    local = Path(cfg.pretrained).expanduser()
+    if local.is_dir():
+        return local
+    from huggingface_hub import snapshot_download
+
+    try:
+        return Path(snapshot_download(cfg.pretrained, allow_patterns=_SNAPSHOT_PATTERNS,
+                                      local_files_only=cfg.local_files_only or not download))
+    except Exception as err:  # network, auth (gated repo), or not in the cache
+        raise ValueError(f"model.backbone.pretrained: cannot get {cfg.pretrained!r} "
+                         f"({'cache only' if cfg.local_files_only or not download else 'download'}): {err}") from err
 
 
 def freeze_backbone(model: PaliGemmaForConditionalGeneration) -> None:

@@ -37,6 +37,7 @@ from prismatic_cab.training.optim.materialize import get_optimizer
 from prismatic_cab.training.optim.schedule import WarmupCosine
 from prismatic_cab.training.resume import resume_changes
 from prismatic_cab.training.run_dir import hold_run_dir
+from prismatic_cab.training.sharded_load import build_sharded_pretrained, loads_sharded
 from prismatic_cab.training.stateful import AttrStateful, FlatStateful
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
@@ -76,6 +77,14 @@ class TrainingStrategy(abc.ABC):
     def micro_step(self, model, is_last: bool):
         return contextlib.nullcontext()
 
+    def build_model(self):
+        """(sharded policy, precision). A pretrained backbone is built on ``meta`` and each rank reads only its
+        shards (``sharded_load.py``); a seeded random init is built whole, then sharded."""
+        if loads_sharded(self.cfg.model):
+            return build_sharded_pretrained(self.cfg.model, self.ctx, self.shard_model)
+        policy = get_policy(self.cfg.model, device=self.ctx.device)
+        return policy, self.shard_model(policy)
+
     # --- shared ----------------------------------------------------------------------------------
     def clip_gradients(self, params, max_norm: float) -> torch.Tensor:
         """Clip to ``max_norm`` and return the global norm as a tensor (no host sync here)."""
@@ -91,8 +100,7 @@ class TrainingStrategy(abc.ABC):
         cfg, ctx = self.cfg, self.ctx
         self.run_lock = hold_run_dir(self.run_dir, ctx.rank, cfg.resume, cfg.overwrite, log)
         torch.manual_seed(cfg.seed)
-        self.policy = get_policy(cfg.model, device=ctx.device)
-        self.precision = self.shard_model(self.policy)
+        self.policy, self.precision = self.build_model()
         self.params = [p for p in self.policy.parameters() if p.requires_grad]
         self.optimizer = get_optimizer(cfg.optimizer, self.policy)
         self.scheduler = WarmupCosine(self.optimizer, cfg.optimizer.lr, cfg.max_steps, cfg.optimizer.warmup_ratio)

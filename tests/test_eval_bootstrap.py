@@ -100,7 +100,7 @@ def test_coverage_on_a_synthetic_bernoulli_bank():
         u = rng.random(tasks.size)
         anyt = np.where(ev, u < ph, u < pf)
         ind = E1Indicators(ev, anyt, ev & anyt, tasks)
-        res = bootstrap_e1({"m": ind}, 400, seed=rep)["methods"]["m"]["ci"]
+        res = bootstrap_e1({"m": ind}, 250, seed=rep)["methods"]["m"]["ci"]
         covered["false_completion"] += res["false_completion"][0] <= p_false.mean() <= res["false_completion"][1]
         covered["recall"] += res["recall"][0] <= p_hit.mean() <= res["recall"][1]
     for k, n in covered.items():

@@ -361,3 +361,16 @@ def test_learnable_readout_depends_only_on_what_it_is_given():
         a(np.ones((3, 7)))
     with pytest.raises(ValueError, match="shapes"):
         LearnableReadout.from_json({**a.to_json(), "hidden": 5})
+
+
+def test_event_only_bank_writes_strict_json(tmp_path):
+    recs = [r for r in synthetic_records("dev") if r.t_star is not None]
+    test = [r for r in synthetic_records("test", seed=1) if r.t_star is not None]
+    res = run_e1(recs, test, tmp_path, bootstrap=20)
+    def no_nan(token):
+        raise AssertionError(f"non-standard JSON constant {token}")
+    saved = json.loads((tmp_path / "results.json").read_text(), parse_constant=no_nan)
+    json.loads((tmp_path / "calibration.json").read_text(), parse_constant=no_nan)
+    assert saved["methods"]["cab/full"]["test"]["false_completion"] is None
+    assert res["methods"]["cab/full"]["ci"]["false_completion"] == [None, None]
+    assert "| n/a |" in (tmp_path / "table.md").read_text()

@@ -50,6 +50,19 @@ def replicate_weights(strata: Sequence, n_boot: int = DEFAULT_REPLICATES, seed: 
     return weights
 
 
+def weighted_sums(weights: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """(R, K) sums of per-episode indicator columns (N, K) under each row of multiplicities (R, N).
+
+    Small products go through ``np.einsum`` (a plain C loop) rather than a threaded BLAS call: on
+    shared CPUs a threaded GEMM of a tiny matrix waits ~10 ms for its threads. Both are exact here.
+    """
+    weights = np.asarray(weights, dtype=np.float32)
+    columns = np.asarray(columns, dtype=np.float32)
+    if weights.size * columns.shape[1] < 1 << 24:
+        return np.einsum("rn,nk->rk", weights, columns).astype(np.float64)
+    return (weights @ columns).astype(np.float64)
+
+
 def percentile_ci(samples: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """2.5 / 97.5 percentiles along ``axis``, ignoring NaN replicates."""
     samples = np.asarray(samples, dtype=np.float64)
@@ -110,7 +123,7 @@ def e1_metric_arrays(indicators: Mapping[str, E1Indicators], weights: np.ndarray
     onehot = np.stack([np.ones(tasks.size, dtype=bool)] + [groups == g for g in names], axis=1)  # (N, 1+G)
     columns = np.concatenate([(ind.outcome_columns()[:, None, :] * onehot[:, :, None]).reshape(tasks.size, -1)
                               for ind in indicators.values()], axis=1).astype(np.float32)
-    sums = (np.asarray(weights, dtype=np.float32) @ columns).astype(np.float64)
+    sums = weighted_sums(weights, columns)
     sums = sums.reshape(sums.shape[0], len(indicators), 1 + len(names), 4)  # (R, M, 1+G, TP/FN/FP/TN)
     rates = e1_from_counts(*(sums[..., i] for i in range(4)))
     out = {k: rates[k][:, :, 0] for k in E1_METRICS}

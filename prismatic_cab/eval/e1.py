@@ -13,7 +13,9 @@ hi], "group_f1": {g: [lo, hi]}}}}, "paired": {"ref - m": {metric: {"diff", "ci"}
 is a fraction in [0, 1], undefined values are null.
 
 Choices where the issue is silent (written down here):
-- A method's kernel / head come from its name unless ``method_info`` says otherwise: ``NAME/k``
+- ``method_info`` maps a method to any of ``head``, ``kernel``, ``readout``, ``K`` and
+  ``learnable`` (``LearnableReadout.to_json()``, saved into calibration.json); whatever it does not
+  give comes from the method's name: ``NAME/k``
   with k a BPT readout -> head "bpt", kernel k; a baseline score name (binary, hazard, progress,
   signed_distance, also as ``NAME/...`` or with "-") -> that head; anything else -> head and
   kernel "score" (a detector's own per-step score). K is null unless given.

@@ -23,7 +23,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from prismatic_cab.eval.bootstrap import DEFAULT_REPLICATES, ci_pair, format_pm, percentile_ci, replicate_weights
+from prismatic_cab.eval.bootstrap import (
+    DEFAULT_REPLICATES,
+    ci_pair,
+    format_pm,
+    percentile_ci,
+    replicate_weights,
+    weighted_sums,
+)
 from prismatic_cab.eval.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators
 
 _SWITCHING_ORDER = {"fs": 0, "cd": 1}
@@ -41,7 +48,7 @@ def summarize_entry(records: Sequence[Mapping], n_boot: int = DEFAULT_REPLICATES
     ind = e2_indicators(records, delta)
     counts = ind.counts()
     point = e2_from_counts(counts)
-    reps = e2_from_counts(replicate_weights(ind.strata, n_boot, seed).astype(np.float64) @ ind.columns)
+    reps = e2_from_counts(weighted_sums(replicate_weights(ind.strata, n_boot, seed), ind.columns))
     out = {m: _num(point[m]) for m in E2_METRICS}
     out.update({"n_episodes": len(records), "n_single": int(counts[1]), "n_composite": int(counts[3]),
                 "n_timed": int(counts[7])})

@@ -50,7 +50,7 @@ class ScoreRecord:
 
     def to_json(self) -> dict:
         return {"method": self.method, "episode": self.episode, "task": self.task, "t_star": self.t_star,
-                "scores": [float(x) for x in np.asarray(self.scores, dtype=np.float64)]}
+                "scores": np.asarray(self.scores, dtype=np.float64).tolist()}
 
 
 def _line(record: ScoreRecord) -> str:
@@ -94,9 +94,11 @@ def parse_record(obj: object, where: str) -> ScoreRecord:
     scores = obj["scores"]
     if not isinstance(scores, list) or not scores:
         _fail(where, "field 'scores' must be a non-empty list of numbers (one per step)")
-    for i, s in enumerate(scores):
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s):
-            _fail(where, f"field 'scores'[{i}] is {s!r}; expected a finite number")
+    values = np.asarray(scores, dtype=np.float64) if all(type(s) in (int, float) for s in scores) else None
+    if values is None or not np.isfinite(values).all():
+        for i, s in enumerate(scores):  # slow path only to name the first bad entry
+            if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s):
+                _fail(where, f"field 'scores'[{i}] is {s!r}; expected a finite number")
     t_star = obj["t_star"]
     if t_star is not None:
         if isinstance(t_star, bool) or not isinstance(t_star, int):
@@ -104,7 +106,7 @@ def parse_record(obj: object, where: str) -> ScoreRecord:
         if not 0 <= t_star < len(scores):
             _fail(where, f"field 't_star' is {t_star}; expected a step in [0, {len(scores)}) (the episode's "
                          f"{len(scores)} scores) or null")
-    return ScoreRecord(obj["method"], obj["episode"], obj["task"], t_star, np.asarray(scores, dtype=np.float64))
+    return ScoreRecord(obj["method"], obj["episode"], obj["task"], t_star, values)
 
 
 def _reject_constant(token: str) -> None:

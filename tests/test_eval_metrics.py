@@ -23,6 +23,7 @@ from prismatic_cab.eval.metrics import (
     task_group,
     window_bounds,
 )
+from prismatic_cab.eval.switching import SwitchRule, first_trigger
 
 
 def fired_at(T, *steps):
@@ -125,9 +126,27 @@ def test_mean_cancellation_full_kernel_vs_point_estimate():
     q = np.zeros(vocab.size)
     q[vocab.ow_id] = 1.0
     assert float(vocab.score(q, "full")) == 0.0
+    # through the wrapper: over L steps of this belief, a rule at half the maximal evidence never fires on
+    # the posterior readout but fires on the point estimate's proximity (a false completion)
+    L = 8
+    rule_full = SwitchRule("full", 0.5 * K * L, L)
+    rule_point = SwitchRule("signed_distance", 0.5 * K * L, L)
+    assert first_trigger(np.full(40, s_full), rule_full) is None
+    assert first_trigger(np.full(40, s_point), rule_point) == L // 2 - 1  # S = K * (t + 1) >= K * L / 2
     # a single-sided kernel sees only half the ambiguity; constant sees all in-window mass
     assert float(vocab.score(p, "before")) == pytest.approx(1.0)
     assert float(vocab.score(p, "constant")) == pytest.approx(1.0)
+
+
+def test_pure_modules_import_neither_torch_nor_training():
+    import subprocess
+    import sys
+
+    modules = ["switching", "metrics", "bootstrap", "calibration", "scores_io", "learnable_readout", "e1", "e2_metrics"]
+    code = ("import sys\n" + "".join(f"import prismatic_cab.eval.{m}\n" for m in modules)
+            + "bad = [m for m in sys.modules if m == 'torch' or m.startswith('prismatic_cab.training')]\n"
+            + "assert not bad, bad\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def e2(tasks, first, switch, success):

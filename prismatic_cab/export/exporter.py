@@ -3,7 +3,12 @@
 Runs offline on a CPU with no process group (DCP's ``no_dist`` load reassembles the shards). The
 frozen vision tower and text embedding/head are *not* exported: ``config.json`` says how to
 rebuild them (pretrained weights, or the tiny config's seeded init). Every file is written under a
-temporary name and renamed; the manifest (with the weights' sha256) is written last.
+temporary name and renamed; the manifest (with the sha256 of the weights *and* of ``config.json``,
+which decides the frozen base, and a copy of the model config) is written last.
+
+The checkpoint is verified against its ``checksums.json`` before it is read, a shard DCP cannot
+read is one ``CheckpointError`` line (DCP's ``CheckpointException`` is a ``BaseException``), and
+non-finite weights are refused rather than exported.
 """
 
 from __future__ import annotations
@@ -16,12 +21,21 @@ import draccus
 import torch
 import torch.distributed.checkpoint as dcp
 from safetensors.torch import save_file
+from torch.distributed.checkpoint import CheckpointException
 
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.export.format import EXPORT_FORMAT, sha256_file
 from prismatic_cab.models import get_policy
-from prismatic_cab.training.checkpoint import read_train_state, validate_checkpoint
+from prismatic_cab.training.checkpoint import (
+    CheckpointError,
+    SafeLoadPlanner,
+    one_line,
+    read_train_state,
+    resolve_latest,
+    validate_checkpoint,
+    verify_checkpoint,
+)
 from prismatic_cab.util.io import atomic_write_json
 
 
@@ -43,15 +57,22 @@ def trainable_state(policy) -> dict[str, torch.Tensor]:
 def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
     checkpoint, out = Path(checkpoint), Path(out)
     if checkpoint.name == "latest" and checkpoint.is_file():
-        checkpoint = checkpoint.parent / checkpoint.read_text().strip()
+        checkpoint = resolve_latest(checkpoint)
     validate_checkpoint(checkpoint)
+    verify_checkpoint(checkpoint)
     train_state = read_train_state(checkpoint)
     cfg = draccus.decode(TrainConfig, train_state["config"])
     policy = get_policy(cfg.model, device="cpu")
     state = {"model": trainable_state(policy)}
-    with warnings.catch_warnings():  # "no process group: loading in a single process" is the point here
-        warnings.simplefilter("ignore", UserWarning)
-        dcp.load(state, checkpoint_id=str(checkpoint), no_dist=True)
+    try:
+        with warnings.catch_warnings():  # "no process group: loading in a single process" is the point here
+            warnings.simplefilter("ignore", UserWarning)
+            dcp.load(state, checkpoint_id=str(checkpoint), no_dist=True, planner=SafeLoadPlanner())
+    except (Exception, CheckpointException) as err:  # CheckpointException is a BaseException
+        raise CheckpointError(f"{checkpoint}: cannot be read ({one_line(err)})") from None
+    bad = [k for k, v in state["model"].items() if not torch.isfinite(v).all()]
+    if bad:
+        raise CheckpointError(f"{checkpoint}: non-finite values in {', '.join(bad[:3])}; not exported")
     return write_export(policy, state["model"], training_preprocessing(cfg), out,
                         {"source_checkpoint": str(checkpoint.resolve()), "step": train_state["step"]})
 
@@ -80,7 +101,9 @@ def write_export(policy, trained: dict[str, torch.Tensor], preprocessing: FrameP
         "tensors": {k: {"shape": list(v.shape), "dtype": str(v.dtype).removeprefix("torch.")}
                     for k, v in tensors.items()},
         "num_parameters": sum(v.numel() for v in tensors.values()),
+        "model": draccus.encode(cfg_model),
         "sha256": sha256_file(weights),
+        "config_sha256": sha256_file(out / "config.json"),
     }
     atomic_write_json(out / "manifest.json", manifest)
     return manifest

@@ -108,6 +108,10 @@ def _no_space(err: BaseException) -> bool:
     return False
 
 
+def _mb(n: int) -> str:
+    return f"{n / _MB:.1f}"
+
+
 def folder_bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.is_dir() else 0
 
@@ -148,7 +152,7 @@ class CheckpointManager:
             self.root.mkdir(parents=True, exist_ok=True)
             free = shutil.disk_usage(self.root).free
             if last is not None and free < last:
-                log.warning(f"{self.root}: {free // _MB} MB free, less than the last checkpoint's {last // _MB} MB: "
+                log.warning(f"{self.root}: {_mb(free)} MB free, less than the last checkpoint's {_mb(last)} MB: "
                             f"saving step {step} may run out of space")
             shutil.rmtree(tmp, ignore_errors=True)
             tmp.mkdir(parents=True)
@@ -191,10 +195,10 @@ class CheckpointManager:
     def _save_error(self, step: int, errors: list[tuple[str, bool]]) -> str:
         where = self.root.parent
         if any(full for _, full in errors):
-            free = shutil.disk_usage(self.root).free // _MB if self.root.exists() else 0
+            free = shutil.disk_usage(self.root).free if self.root.exists() else 0
             last = self._last_size()
-            took = f"the last checkpoint took {last // _MB} MB" if last is not None else "no earlier checkpoint"
-            return f"checkpoint step {step} could not be written to {where}: no space left ({free} MB free, {took})"
+            took = f"the last checkpoint took {_mb(last)} MB" if last is not None else "no earlier checkpoint"
+            return f"checkpoint step {step} could not be written to {where}: no space left ({_mb(free)} MB free, {took})"
         return f"checkpoint step {step} could not be written to {where}: {errors[0][0]}"
 
     def _prune(self) -> None:

@@ -82,3 +82,32 @@ def test_errors_name_the_config_file(tmp_path):
         load_experiment_config(ExperimentConfig, bad)
     with pytest.raises(FileNotFoundError, match="missing.yaml"):
         load_experiment_config(ExperimentConfig, tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("", r"empty\.yaml: empty config file"),
+    ("# only a comment\n", r"empty\.yaml: empty config file"),
+    ("- a\n- b\n", r"empty\.yaml: expected a YAML mapping of fields at the top level, got a list"),
+    ("model: [1\n", r"empty\.yaml:2:1: invalid YAML"),
+    ("model:\n  backbone:\n    type: paligema-tiny\n",
+     r"empty\.yaml: model\.backbone\.type: expected one of \['paligemma-3b-pt-224', 'paligemma-tiny'\], "
+     r"got 'paligema-tiny'"),
+    ("optimizer:\n  type: adam\n", r"optimizer\.type: expected one of \['adafactor', 'adamw', 'apollo'"),
+])
+def test_bad_yaml_files_are_one_line_naming_the_file_and_field(tmp_path, text, message):
+    path = tmp_path / "empty.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message) as err:
+        load_experiment_config(TrainConfig, path)
+    assert "\n" not in str(err.value)
+
+
+def test_each_meaning_of_k_is_its_own_field():
+    bpt = parse_cli(ExperimentConfig, ["--model.completion.K", "30"]).model.completion
+    assert bpt.bpt_label_window == 30
+    progress = load_experiment_config(ExperimentConfig, CONFIGS[0].parent / "baseline_progress_tiny.yaml")
+    assert progress.model.completion.score_radius == 20 and progress.model.completion.bpt_label_window is None
+    assert not hasattr(progress.model.completion, "K")
+    with pytest.raises(ValueError, match=r"model\.completion\.score_radius"):
+        parse_cli(ExperimentConfig, ["--model.completion.type", "signed-distance", "--model.completion.score_radius",
+                                     "0"])

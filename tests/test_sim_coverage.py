@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -238,3 +239,31 @@ def test_pipeline_finds_exactly_the_ground_truth_of_new_tasks(tmp_path):
     assert {e[1] for e in truth["events"]} >= set(tasks)
     on_disk = json.loads((tmp_path / "rec" / "ground_truth.json").read_text())
     assert on_disk["events"] == truth["events"] and math.isfinite(len(on_disk["episodes"]))
+
+
+def test_eval_experts_runs_singles_and_composites_with_an_oracle_switch(capsys, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "vla_scripts" / "eval_experts.py"
+    spec = importlib.util.spec_from_file_location("eval_experts", path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "eval_experts", module)  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    report = module.main(["--seeds", "2", "--tasks", "[craft:torch]", "--composites", "[craft:stick>craft:torch]",
+                          "--noise", "0.05"])
+    assert set(report) == {"craft:torch", "craft:stick>craft:torch"}
+    assert report["craft:stick>craft:torch"]["horizon"] == 1800
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["noise"] == 0.05
+    with pytest.raises(ValueError, match="composites"):
+        module.main(["--seeds", "1", "--tasks", "[]", "--composites", "[craft:torch>craft:stick]"])
+
+
+def test_renderer_sees_the_corners_of_the_arena_from_anywhere():
+    """Wide-angle rays from next to the border reach far into the padding (regression: an index overflow)."""
+    env = make_env("mine:oak_log", seed=0, render_size=(224, 224))
+    for x, z in [(1.26, 1.26), (24.74, 24.74), (1.26, 24.74), (24.74, 1.26), (13.0, 13.0)]:
+        for yaw in [0.0, 90.0, 180.0, 270.0, *np.arange(3.75, 360, 15)]:
+            env.player.x, env.player.z, env.player.yaw = x, z, float(yaw)
+            frame = env.render_frame()
+            assert frame.shape == (224, 224, 3)

@@ -8,7 +8,7 @@ steps with an oracle switch: when the active subtask's first success happens, th
 active; an episode succeeds when every subtask has succeeded (t* is the last subtask's first
 success). ``--noise`` is the experts' behaviour-noise level (``make_expert(env, noise=...)``).
 ``--tasks '[]'`` or ``--composites '[]'`` skips that half. Prints one line per task and a JSON
-summary last.
+summary (per task, and mean/min per group with composites as one group) last.
 """
 
 from __future__ import annotations
@@ -91,7 +91,14 @@ def main(argv: Sequence[str]) -> dict:
                         "horizon": horizon}
         print(f"{name:<44} {len(ok):>3}/{len(ts)}  median t* {report[name]['median_t_star']}", flush=True)
     worst = min((r["success_rate"] for r in report.values()), default=None)
-    print(json.dumps({"seeds": args.seeds, "noise": args.noise, "worst_success_rate": worst, "tasks": report}))
+    groups: dict[str, list[float]] = {}
+    for name, r in report.items():
+        groups.setdefault("composite" if ">" in name else name.split(":")[0], []).append(r["success_rate"])
+    summary = {g: {"mean": round(float(np.mean(v)), 4), "min": min(v), "n": len(v)} for g, v in groups.items()}
+    for g, v in summary.items():
+        print(f"{g:<12} mean {v['mean']:.3f}  min {v['min']:.2f}  ({v['n']} tasks)")
+    print(json.dumps({"seeds": args.seeds, "noise": args.noise, "worst_success_rate": worst, "groups": summary,
+                      "tasks": report}))
     return report
 
 

@@ -1,10 +1,10 @@
 """An embedded Minecraft-like testbed with MineStudio's interfaces (see ``env`` for what it models)."""
 
 from prismatic_cab.sim.env import MinecraftLikeEnv, make_env
-from prismatic_cab.sim.tasks import COMPOSITES, TASKS
+from prismatic_cab.sim.tasks import COMPOSITES, SINGLE_TASKS, SUBTASKS, TASKS
 
-__all__ = ["MinecraftLikeEnv", "make_env", "TASKS", "COMPOSITES"]
+__all__ = ["MinecraftLikeEnv", "make_env", "TASKS", "SINGLE_TASKS", "SUBTASKS", "COMPOSITES"]
 
-from prismatic_cab.sim.experts import make_expert  # noqa: E402
+from prismatic_cab.sim.experts import ExpertNoise, make_expert  # noqa: E402
 
-__all__ += ["make_expert"]
+__all__ += ["ExpertNoise", "make_expert"]

@@ -53,7 +53,8 @@ class Renderer:
         self.tex_shaded = pack((tex[None].astype(np.float32) * levels).astype(np.uint8).reshape(-1, 3))
         self._k3 = np.arange(int(MAX_DIST) + 2)[None, None, :]
         self._k3_plus1 = self._k3 + 1
-        self._pad = int(MAX_DIST) + 4
+        # a ray's direction vector is up to |(1, camera_x)| long, so crossings within MAX_DIST + 1 reach this far
+        self._pad = int(math.ceil((MAX_DIST + 1) * math.hypot(1.0, float(np.abs(self.camera_x).max())))) + 2
         self._grid_src, self._grid_pad = None, None
         self.rows = np.arange(height)[:, None]
         self.rows_f32 = self.rows.astype(np.float32)
@@ -125,10 +126,11 @@ class Renderer:
         pos = np.array([p.x, p.z])
         base = np.floor(pos)
         k = self._k3
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             inv = np.abs(1.0 / dirs)
-        forward = dirs > 0
-        first = np.where(forward, base + 1 - pos, pos - base) * inv
+            forward = dirs > 0
+            first = np.where(forward, base + 1 - pos, pos - base) * inv
+        first[np.isnan(first)] = np.inf  # on a grid line and parallel to it (0 * inf): never crosses one
         dist = first[:, :, None] + k * inv[:, :, None]
         along = np.where(forward, 1, -1)[:, :, None] * self._k3_plus1 + (base.astype(np.intp) + P)[None, :, None]
         # the crossed line's other coordinate, shifted by P so that truncation is floor (all positive)

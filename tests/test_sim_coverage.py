@@ -137,13 +137,13 @@ def test_creeper_fuse_flashes_then_explodes_hurting_the_player_and_breaking_bloc
     env.grid[int(creeper.x), int(creeper.z) + 1] = BLOCK_ID["dirt"]
     before = env.render_frame()
     frames = []
-    for t in range(FUSE_STEPS + 5):
+    while len(frames) < FUSE_STEPS + 5:
         creeper.x, creeper.z = env.player.x + 1.5, env.player.z
         _, _, _, _, info = env.step(idle())
         frames.append(env.render_frame())
         if info["explosions"]:
             break
-    assert info["explosions"] == 1 and t == FUSE_STEPS - 1
+    assert info["explosions"] == 1 and len(frames) == FUSE_STEPS  # the full fuse, then the blast
     assert creeper not in env.mobs and env.stats["kill_entity"] == {}
     assert 20 - 18 <= info["health"] < 20 - 5  # 18 at the centre, falling off with distance
     assert env.grid[int(creeper.x), int(creeper.z) + 1] == 0  # the dirt next to it is gone

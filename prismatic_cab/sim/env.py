@@ -14,9 +14,10 @@ The paper's phenomena exist by construction:
 - *target out of view*: mobs wander and spawn anywhere, including behind the player.
 Hostile mobs hurt the player (zombie/spider melee, skeleton arrows, creeper explosions; see
 ``mobs``); the right pickaxe tier is needed for an ore's drop and ``mine_block`` stat (``items``).
-Per-task cues are tabulated in ``tasks``. Death does not end an episode: the inventory drops where the player died and the player respawns
-at the spawn point. Composite episodes track every subtask's first-success step; the caller sets
-the active one. Same seed + same actions -> identical frames and infos.
+Per-task cues are tabulated in ``tasks``. Death does not end an episode: the inventory drops
+where the player died and the player respawns at the spawn point. Composite episodes track every
+subtask's first-success step, whatever the active one (which the caller sets). Same seed + same
+actions -> identical frames and infos.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Expert skills in the world: mining a block type and fighting a mob kind (incl. hostile tactics).
 
-Mining digs through whatever stands in the way, except workstations (it walks around them). Combat walks up and hits when the mob is in the
-crosshair; against a creeper it backs off while the fuse burns (the white flash a player sees)
-and comes back when it has cooled down; skeletons are simply chased (they back away slower than
-the player walks).
+Mining digs through whatever stands in the way, except workstations (it picks another target block
+behind which no workstation stands). Combat walks up and hits when the mob is in the crosshair;
+against a creeper it backs off while the fuse burns (the white flash a player sees) and comes back
+when it has cooled down; skeletons are simply chased (they back away slower than the player walks).
 """
 
 from __future__ import annotations

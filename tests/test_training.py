@@ -15,9 +15,8 @@ from safetensors.torch import load_file
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
-from prismatic_cab.export.exporter import export_checkpoint
+from prismatic_cab.export.exporter import export_checkpoint, trainable_state
 from prismatic_cab.export.loader import load_exported_policy
-from prismatic_cab.export.exporter import trainable_state
 from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import CheckpointError
 from prismatic_cab.training.distributed import init_distributed
@@ -57,21 +56,45 @@ def exported(run_dir, out):
     return load_file(str(Path(out) / "model.safetensors"))
 
 
-def initial_weights(optimizer="adamw"):
-    cfg = parse_cli(TrainConfig, ["--config_path", str(ROOT / "configs" / "cab_tiny.yaml")])
+def initial_weights(config_path=str(ROOT / "configs" / "cab_tiny.yaml")):
+    cfg = parse_cli(TrainConfig, ["--config_path", config_path])
     return trainable_state(get_policy(cfg.model))
+
+
+# the progress baseline supervises pre-event steps only, and steps past a segment's end are masked: the ranks'
+# target counts differ, so normalising by a rank's *local* count instead of the global one changes the steps
+UNEQUAL = {"config_path": str(ROOT / "configs" / "baseline_progress_tiny.yaml")}
+
+
+def test_the_equivalence_runs_have_unequal_target_counts_per_rank(demo_shards):
+    from prismatic_cab.data.collate import Collator
+    from prismatic_cab.data.dataset import CropDataset
+    from prismatic_cab.data.loader import ShardLoader
+    from prismatic_cab.models import get_text_tokenizer
+    from prismatic_cab.training.labels import dataset_bpt_window
+
+    cfg = parse_cli(TrainConfig, base_args(demo_shards, "unused", **UNEQUAL))
+    policy, tokenizer = get_policy(cfg.model), get_text_tokenizer(cfg.model)
+    dataset = CropDataset(cfg.shard_root, "train", tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
+                          dataset_bpt_window(cfg), cfg.model.max_text_len, cfg.model.backbone.image_size, seed=cfg.seed)
+    counts = []  # per step: each rank's target count over its 2 micro-batches (2 ranks x 1 x 2 accumulation)
+    loaders = [ShardLoader(dataset, Collator(tokenizer.pad_id), 4, 1, cfg.seed, r, 2) for r in range(2)]
+    for _ in range(cfg.max_steps):
+        counts.append([sum(float(policy.target_count(ld.next_microbatch()[2])) for _ in range(2)) for ld in loaders])
+    assert sum(a != b for a, b in counts) >= cfg.max_steps // 2, counts
 
 
 @pytest.mark.parametrize("optimizer", ["adamw", "adafactor", "apollo", "apollo-mini"])
 def test_one_rank_and_two_ranks_with_accumulation_take_the_same_steps(demo_shards, tmp_path, optimizer):
     one, two = tmp_path / "one", tmp_path / "two"
-    torchrun(1, base_args(demo_shards, one, per_device_batch_size=4, **{"optimizer.type": optimizer}))
-    torchrun(2, base_args(demo_shards, two, per_device_batch_size=1, **{"optimizer.type": optimizer}))  # 2 x 1 x 2
+    torchrun(1, base_args(demo_shards, one, per_device_batch_size=4, **{"optimizer.type": optimizer}, **UNEQUAL))
+    torchrun(2, base_args(demo_shards, two, per_device_batch_size=1, **{"optimizer.type": optimizer},
+                          **UNEQUAL))  # 2 x 1 x 2
     la, lb = losses(one), losses(two)
     assert len(la) == len(lb) == 4
     for a, b in zip(la, lb):
         assert abs(a - b) <= 1e-5 * abs(a)
-    wa, wb, w0 = exported(one, tmp_path / "ea"), exported(two, tmp_path / "eb"), initial_weights()
+    wa, wb, w0 = exported(one, tmp_path / "ea"), exported(two, tmp_path / "eb"), initial_weights(UNEQUAL["config_path"])
     moved = 0
     for k in wa:
         assert (wa[k] - wb[k]).norm() <= 1e-5 * wa[k].norm() + 1e-12, k

@@ -4,14 +4,16 @@ The frozen tower is sharded like the rest (it is large) but never gathers gradie
 precision: bf16 parameters with fp32 gradient reduction on GPUs, plain fp32 on CPUs. HSDP comes
 from a 2-D mesh (replicate x shard). Activation checkpointing uses the HF decoder layers' own
 non-reentrant checkpointing; our forward passes ``use_cache=False``, so recomputation never
-appends to a KV cache twice.
+appends to a KV cache twice. Gradients are *summed* over ranks (gradient divide factor 1): the
+training loss is already normalised by the global number of targets, so no rank multiplies its
+loss by the world size to undo FSDP's default averaging.
 """
 
 from __future__ import annotations
 
 import torch
 from torch.distributed.device_mesh import DeviceMesh
-from torch.distributed.fsdp import MixedPrecisionPolicy, fully_shard
+from torch.distributed.fsdp import FSDPModule, MixedPrecisionPolicy, fully_shard
 
 from prismatic_cab.models.policy import CaBPolicy
 
@@ -38,4 +40,8 @@ def apply_fsdp(policy: CaBPolicy, mesh: DeviceMesh, precision: str = "auto", act
     for layer in policy.decoder.layers:
         fully_shard(layer, **kwargs)
     fully_shard(policy, **kwargs)
+    for module in policy.modules():
+        if isinstance(module, FSDPModule):
+            module.set_gradient_divide_factor(1.0)  # sum: the loss carries the global normalisation
+            module.set_force_sum_reduction_for_comms(True)  # plain SUM (gloo has no PREMUL_SUM; NCCL zero-copy)
     return name

@@ -1,10 +1,11 @@
 """Training strategies: ``TrainingStrategy`` holds the shared loop; subclasses say how the model is sharded.
 
 One optimizer step = ``accumulation`` micro-batches per rank. The loss is the sum of all target
-losses divided by the *global* number of targets of the step (counted before any forward pass
-and all-reduced), times the world size because FSDP averages gradients over ranks -- so 1 rank x
-batch 4 and 2 ranks x batch 1 x 2 accumulation steps take the same step. Gradients are reduced
-only on the last micro-batch.
+losses divided by the *global* number of targets of the step (counted before any forward pass,
+all-reduced asynchronously while the first forward runs), and FSDP2 sums gradients over ranks
+(divide factor 1, ``fsdp.py``) -- so 1 rank x batch 4 and 2 ranks x batch 1 x 2 accumulation
+steps take the same step. Gradients are reduced only on the last micro-batch. Metrics reach the
+host only on log/save/last steps (``step_sync.py``).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import abc
 import contextlib
 import sys
-import time
 from pathlib import Path
 
 import draccus
@@ -39,6 +39,7 @@ from prismatic_cab.training.resume import resume_changes
 from prismatic_cab.training.run_dir import hold_run_dir
 from prismatic_cab.training.sharded_load import build_sharded_pretrained, loads_sharded
 from prismatic_cab.training.stateful import AttrStateful, FlatStateful
+from prismatic_cab.training.step_sync import PhaseTimer, StepSync
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 log = get_overwatch("train")
@@ -47,20 +48,6 @@ log = get_overwatch("train")
 def identity(cfg: TrainConfig) -> dict:
     """What a checkpoint must match to be resumed by this run."""
     return {"model": draccus.encode(cfg.model), "optimizer_type": cfg.optimizer.optimizer_id}
-
-
-def global_totals(step_parts: list, device, grad_norm: torch.Tensor):
-    """Per-part loss sums, target counts and extras of a step, summed over micro-batches and all ranks, and the
-    (already global) gradient norm: one all-reduce and one host transfer for all of them, before the update,
-    so the non-finite check costs no extra synchronisation."""
-    names = {"sums": sorted(step_parts[0].sums), "counts": sorted(step_parts[0].counts),
-             "extras": sorted(step_parts[0].extras)}
-    flat = torch.stack([sum(getattr(parts, kind)[n].detach().float() for parts in step_parts)
-                        for kind, keys in names.items() for n in keys]).to(device)
-    dist.all_reduce(flat)
-    values = iter(torch.cat([flat, grad_norm.detach().float().reshape(1).to(device)]).tolist())
-    sums, counts, extras = ({n: next(values) for n in keys} for keys in names.values())
-    return sums, counts, extras, next(values)
 
 
 class TrainingStrategy(abc.ABC):
@@ -134,6 +121,7 @@ class TrainingStrategy(abc.ABC):
         self.metrics = MetricsLog(self.run_dir, ctx.is_rank_zero, resume_step, cfg.wandb, draccus.encode(cfg))
         self.flops_per_token = flops_per_token(self.policy)
         self.peak = peak_flops(ctx.device)
+        self.sync, self.timer = StepSync(ctx.device, cfg.max_steps), PhaseTimer(ctx.device)
 
     def release_run_dir(self) -> None:
         if self.run_lock is not None:
@@ -155,11 +143,13 @@ class TrainingStrategy(abc.ABC):
         last = {}
         try:
             while self.step < cfg.max_steps:
-                last = self.train_step(accumulation)
+                record = self.train_step(accumulation)
                 bar.update(1)
-                bar.set_postfix(loss=f"{last['loss']:.3f}")
-                if self.step % cfg.log_interval == 0 or self.step == cfg.max_steps:
-                    self.metrics.log(last)
+                if record is not None:  # a sync step (log, save or last): the only ones with host metrics
+                    last = record
+                    bar.set_postfix(loss=f"{last['loss']:.3f}")
+                    if self.step % cfg.log_interval == 0 or self.step == cfg.max_steps:
+                        self.metrics.log(last)
                 if (cfg.save_interval and self.step % cfg.save_interval == 0) or self.step == cfg.max_steps:
                     self.save()
         finally:
@@ -170,46 +160,68 @@ class TrainingStrategy(abc.ABC):
         return {"step": self.step, "run_dir": str(self.run_dir.resolve()), "last": last,
                 "checkpoint": str(self.checkpoints.root / "latest")}
 
-    def train_step(self, accumulation: int) -> dict:
-        ctx, policy = self.ctx, self.policy
-        start = time.perf_counter()
-        batches, wait = [], 0.0
+    def sync_step(self, step: int) -> bool:
+        """Log, save and last steps: the only steps whose metrics (and non-finite check) reach the host."""
+        cfg = self.cfg
+        return (step % cfg.log_interval == 0 or step == cfg.max_steps
+                or bool(cfg.save_interval and step % cfg.save_interval == 0))
+
+    def train_step(self, accumulation: int) -> dict | None:
+        """One optimizer step; returns the metrics record on sync steps, None (no host sync) on the others."""
+        ctx, policy, timer = self.ctx, self.policy, self.timer
+        step = self.step + 1
+        timer.start()
+        batches, wait, local_tokens = [], 0.0, 0
         for _ in range(accumulation):
             _, _, batch = self.loader.next_microbatch()
             wait += self.loader.last_wait_s
+            local_tokens += self.sequence_tokens(batch)  # on the host batch: no device sync
             batches.append(batch.to(ctx.device))
-        local_targets = torch.stack([policy.target_count(b).float() for b in batches]).sum()
-        local_tokens = float(sum(self.sequence_tokens(b) for b in batches))
-        counts = torch.stack([local_targets, torch.tensor(local_tokens)]).to(ctx.device)
-        dist.all_reduce(counts)  # the step's global number of targets (loss denominator) and tokens
-        total_targets, total_tokens = counts[0], float(counts[1])
+        timer.mark("loader")
+        targets = torch.stack([policy.target_count(b).float() for b in batches]).sum().reshape(1)
+        pending = dist.all_reduce(targets, async_op=True)  # the global loss denominator, needed at backward
+        timer.mark("counting")
         step_parts = []
         for i, batch in enumerate(batches):
             with self.micro_step(policy, is_last=i == accumulation - 1):
                 parts = policy.loss(policy(batch), batch)
-                (parts.total_sum() * ctx.world_size / total_targets).backward()
+                if pending is not None:
+                    pending.wait()
+                    pending = None
+                (parts.total_sum() / targets[0]).backward()  # FSDP2 sums gradients over ranks (fsdp.py)
             step_parts.append(parts)
+        timer.mark("forward_backward")
         norm = self.clip_gradients(self.params, self.cfg.optimizer.max_grad_norm)
-        sums, counts, extras, grad_norm = global_totals(step_parts, ctx.device, norm)
-        check_finite_step(self.step + 1, sums, grad_norm)  # before the update: a NaN step is never applied
+        timer.mark("clipping")
+        self.sync.note(step, step_parts, norm, local_tokens, wait)
+        totals = self.sync.collect(step, step_parts, norm, targets) if self.sync_step(step) else None
+        if totals is not None:  # before the update: a NaN step is never applied
+            check_finite_step(step, totals.sums, totals.grad_norm)
+        timer.mark("metrics")
         lr = self.scheduler.lr
         self.optimizer.step()
         self.scheduler.step()
         self.optimizer.zero_grad(set_to_none=True)
-        self.step += 1
-        self.tokens_seen += int(total_tokens)
-        elapsed = time.perf_counter() - start
+        self.step = step
+        timer.mark("optimizer")
+        if totals is None:
+            return None
+        self.tokens_seen += totals.tokens
+        elapsed, steps, wait = self.sync.interval()  # host time over the steps since the last sync
+        sums, counts = totals.sums, totals.counts
         record = {"step": self.step,
-                  "loss": sum(sums.values()) / max(float(total_targets), 1.0),
+                  "loss": sum(sums.values()) / max(totals.targets, 1.0),
                   **{f"loss_{n}": sums[n] / max(counts[n], 1.0) for n in sums},
-                  "lr": lr, "grad_norm": grad_norm,
-                  "samples_per_s": self.cfg.global_batch_size / elapsed, "tokens_per_s": total_tokens / elapsed,
-                  "data_wait_frac": min(1.0, wait / elapsed), "tokens_seen": self.tokens_seen,
-                  "peak_memory_bytes": peak_memory_bytes(ctx.device), "step_time_s": elapsed}
-        if "bpt_correct" in extras:
-            record["bpt_accuracy"] = extras["bpt_correct"] / max(counts["bpt"], 1.0)
+                  "lr": lr, "grad_norm": totals.grad_norm,
+                  "samples_per_s": self.cfg.global_batch_size * steps / elapsed,
+                  "tokens_per_s": totals.tokens / elapsed, "data_wait_frac": min(1.0, wait / elapsed),
+                  "tokens_seen": self.tokens_seen, "peak_memory_bytes": peak_memory_bytes(ctx.device),
+                  "step_time_s": elapsed / steps}
+        if "bpt_correct" in totals.extras:
+            record["bpt_accuracy"] = totals.extras["bpt_correct"] / max(counts["bpt"], 1.0)
         if self.peak is not None:
-            record["mfu"] = self.flops_per_token * total_tokens / elapsed / (self.peak * ctx.world_size)
+            record["mfu"] = self.flops_per_token * totals.tokens / elapsed / (self.peak * ctx.world_size)
+        timer.mark("metrics")
         return record
 
     def sequence_tokens(self, batch) -> int:

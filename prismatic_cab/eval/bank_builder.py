@@ -87,7 +87,7 @@ def _expert_job(args) -> dict:
     out, job = args
     from prismatic_cab.sim.experts import make_expert
 
-    env = TestbedEnv((job["task"],))
+    env = TestbedEnv((job["task"],), max_steps=job["horizon"] or None)
     env.record_to(out, job["recording"])
     env.reset(job["seed"])
     expert = make_expert(env.env, seed=job["seed"], noise=float(job["behaviour"].split(":", 1)[1]))
@@ -98,12 +98,13 @@ def _expert_job(args) -> dict:
         env.close(keep=False)
         raise
     env.close()
-    record = _episode_record(job, env.first_success, env.max_steps)
+    record = _episode_record({k: v for k, v in job.items() if k != "horizon"}, env.first_success, env.max_steps)
     atomic_write_json(_sidecar(Path(out), job["recording"]), record)
     return record
 
 
-def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, progress: bool) -> None:
+def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, horizon: int | None,
+                 progress: bool) -> None:
     from prismatic_cab.eval.policy import EvalPolicy
     from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
 
@@ -111,7 +112,7 @@ def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_si
     by_key = {j["recording"]: j for j in jobs}
 
     def make_env(spec):
-        env = TestbedEnv(spec.tasks)
+        env = TestbedEnv(spec.tasks, max_steps=horizon)
         env.record_to(out, spec.key)
         return env
 
@@ -126,13 +127,16 @@ def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_si
 
 
 def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str],
-               seed: int = 0, workers: int = 1, stride: int = 4, batch_size: int = 8,
+               seed: int = 0, workers: int = 1, stride: int = 4, batch_size: int = 8, horizon: int | None = None,
                progress: bool | None = None) -> dict:
-    """Build (or resume) a bank in ``out``; returns its summary (event rates per task and group)."""
+    """Build (or resume) a bank in ``out``; returns its summary (event rates per task and group).
+
+    ``horizon`` shortens T_max (600) for smoke runs only; the paper's banks use the full horizon.
+    """
     out = Path(out)
     progress = sys.stderr.isatty() if progress is None else progress
     settings = {"split": split, "tasks": list(tasks), "episodes_per_task": episodes_per_task,
-                "behaviour": list(behaviours), "seed": seed, "stride": stride}
+                "behaviour": list(behaviours), "seed": seed, "stride": stride, "horizon": horizon}
     settings_path = out / SETTINGS_FILE
     if settings_path.is_file():
         before = json.loads(settings_path.read_text())
@@ -145,7 +149,7 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(settings_path, settings)
     todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
-    experts = [(str(out), j) for j in todo if j["behaviour"].startswith("expert:")]
+    experts = [(str(out), {**j, "horizon": horizon}) for j in todo if j["behaviour"].startswith("expert:")]
     if experts:
         if workers > 1:
             with mp.get_context("spawn").Pool(workers) as pool:
@@ -156,7 +160,7 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
                 _expert_job(job)
     for export in sorted({j["behaviour"] for j in todo if j["behaviour"].startswith("export:")}):
         jobs = [j for j in todo if j["behaviour"] == export]
-        _export_jobs(out, export.split(":", 1)[1], jobs, stride, batch_size, progress)
+        _export_jobs(out, export.split(":", 1)[1], jobs, stride, batch_size, horizon, progress)
     episodes = [json.loads(_sidecar(out, j["recording"]).read_text()) for j in plan]
     atomic_write_json(out / BANK_FILE, {"split": split, "settings": settings, "episodes": episodes})
     bank = Bank.load(out)

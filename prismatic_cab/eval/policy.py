@@ -52,7 +52,8 @@ class EvalPolicy:
     # --- what the method is --------------------------------------------------------------------
     @property
     def head(self) -> str:
-        return self.policy.cfg.completion.head_id
+        """The completion head as calibration files name it: bpt, binary, hazard, progress, signed_distance."""
+        return self.policy.cfg.completion.head_id.replace("-", "_")
 
     @property
     def is_bpt(self) -> bool:
@@ -81,7 +82,7 @@ class EvalPolicy:
 
     def score_kind(self, readout: str = "full") -> str:
         """The rule's ``kernel`` field: the BPT readout, or the baseline head's score."""
-        return readout if self.is_bpt else self.head.replace("-", "_")
+        return readout if self.is_bpt else self.head
 
     # --- inputs ----------------------------------------------------------------------------------
     def encode_instructions(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:

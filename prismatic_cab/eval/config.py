@@ -1,0 +1,91 @@
+"""``evaluate.py``'s config: one dataclass for the three modes (e1, e2, audit), validated before anything runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import yaml
+
+from prismatic_cab.conf.validation import require, require_choice
+from prismatic_cab.eval.calibration import DEFAULT_L_GRID
+from prismatic_cab.eval.policy import BPT_READOUTS
+
+MODES = ("e1", "e2", "audit")
+
+
+@dataclass
+class EvaluateConfig:
+    mode: str = "e1"                      # e1 | e2 | audit
+    out: str = ""                         # results folder
+    seed: int = 0                         # bootstrap, BPT/action sampling and E2 episode seeds
+    # --- E1 ----------------------------------------------------------------------------------------
+    dev_scores: str = ""                  # scores.jsonl of the dev bank (any detector) ...
+    test_scores: str = ""                 # ... and of the test bank
+    dev_bank: str = ""                    # or: banks + exports, scored here first
+    test_bank: str = ""
+    calibration: str = ""                 # e1: evaluate test with this frozen file; e2: the rules to switch by
+    recalibrate: bool = False             # e1: replace an existing out/calibration.json
+    bootstrap: int = 2000                 # hierarchical-bootstrap replicates
+    L_grid: list[int] = field(default_factory=lambda: list(DEFAULT_L_GRID))
+    readouts: list[str] = field(default_factory=lambda: ["full"])  # BPT readouts, one method row each
+    # --- policies ----------------------------------------------------------------------------------
+    exports: list[str] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)   # method names (default: the export folder names)
+    stride: int = 4                       # query every `stride` steps (the paper's inference stride)
+    greedy: bool = False                  # argmax BPT tokens / actions instead of sampling
+    batch_size: int = 16                  # queries (E1) or episodes (E2) per policy call
+    # --- E2 ----------------------------------------------------------------------------------------
+    switching: list[str] = field(default_factory=lambda: ["fs", "cd"])
+    tasks: str = "single"                 # single | composite | '[mine:oak_log, mine:oak_log+craft:crafting_table]'
+    episodes_per_task: int = 10
+    readout: str = "full"                 # the BPT readout whose calibrated rule CD switches by
+    videos_per_task: int = 2
+    horizon: int = 0                      # 0 = the paper's T_max (600 single / 1800 composite); smoke runs only
+    # --- audit -------------------------------------------------------------------------------------
+    export: str = ""
+    bank: str = ""
+    episodes: list[str] = field(default_factory=list)  # recordings to plot (default: the first few)
+    heatmap: bool = False                 # full class heat map instead of stacked phase masses
+
+    def __post_init__(self) -> None:
+        require_choice(self.mode, "mode", MODES)
+        require(bool(self.out), "out", "a results folder", self.out)
+        require(self.bootstrap >= 0, "bootstrap", "an integer >= 0", self.bootstrap)
+        require(self.stride >= 1, "stride", "an integer >= 1", self.stride)
+        require(self.batch_size >= 1, "batch_size", "an integer >= 1", self.batch_size)
+        require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
+        require(self.horizon >= 0, "horizon", "an integer >= 0 (0 = the paper's T_max)", self.horizon)
+        require(self.videos_per_task >= 0, "videos_per_task", "an integer >= 0", self.videos_per_task)
+        for r in self.readouts:
+            require_choice(r, "readouts", BPT_READOUTS)
+        require_choice(self.readout, "readout", BPT_READOUTS)
+        for s in self.switching:
+            require_choice(s, "switching", ("fs", "cd"))
+        if self.mode == "e1":
+            from_scores = bool(self.dev_scores or self.test_scores)
+            from_banks = bool(self.dev_bank or self.test_bank or self.exports)
+            require(from_scores != from_banks, "mode e1",
+                    "either --dev_scores/--test_scores or --dev_bank/--test_bank/--exports", "both or neither")
+            if from_scores:
+                require(bool(self.test_scores), "test_scores", "a scores.jsonl file", self.test_scores)
+                require(bool(self.dev_scores) != bool(self.calibration), "dev_scores/calibration",
+                        "dev scores to calibrate on, or a frozen --calibration (not both)", self.calibration)
+            else:
+                require(bool(self.test_bank) and bool(self.exports), "test_bank/exports", "a bank and exports",
+                        (self.test_bank, self.exports))
+                require(bool(self.dev_bank) != bool(self.calibration), "dev_bank/calibration",
+                        "a dev bank to calibrate on, or a frozen --calibration (not both)", self.calibration)
+        elif self.mode == "e2":
+            require(bool(self.exports), "exports", "one or more export folders", self.exports)
+        else:
+            require(bool(self.export) and bool(self.bank), "export/bank", "an export and a bank",
+                    (self.export, self.bank))
+
+    def task_spec(self) -> str | list:
+        """``tasks`` as given: ``single``, ``composite`` or a YAML list of ids."""
+        text = self.tasks.strip()
+        if text.startswith("["):
+            value = yaml.safe_load(text)
+            require(isinstance(value, list) and bool(value), "tasks", "a non-empty list", self.tasks)
+            return [str(v) for v in value]
+        return text

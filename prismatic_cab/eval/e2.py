@@ -1,0 +1,140 @@
+"""E2: closed-loop evaluation of exports with switching enabled, resumable, with videos.
+
+For every export and switching mode (``fs`` fixed schedule, ``cd`` the calibrated CaB-When
+wrapper; ``rollout`` defines both), single tasks run to T_max 600 and composites to 1800. Episode
+i of a task gets the seed ``episode_seed("e2", seed, i)`` (the test side, apart from the bank's
+seeds). Each finished episode is appended as one line to ``episodes.jsonl`` (written and flushed
+at once), so a killed evaluation resumes without redoing finished episodes; a torn last line of a
+killed run is dropped on resume. The first ``videos_per_task`` episodes of each task (per export and
+mode) are kept as VPT recordings under ``videos/``. ``results.json`` and ``table.md`` are
+recomputed from ``episodes.jsonl`` at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from prismatic_cab.data.tasks import COMPOSITES, TASKS
+from prismatic_cab.eval.calibration import CalibrationFile
+from prismatic_cab.eval.envs import TestbedEnv
+from prismatic_cab.eval.learnable_readout import LearnableReadout
+from prismatic_cab.eval.policy import EvalPolicy
+from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
+from prismatic_cab.sim.seeds import episode_seed
+
+EPISODES_FILE = "episodes.jsonl"
+
+
+def resolve_task_sets(tasks: str | list) -> list[tuple[str, ...]]:
+    """``single`` | ``composite`` | a list of task ids and ``A+B`` composites -> task tuples."""
+    if tasks == "single":
+        return [(t,) for t, task in sorted(TASKS.items()) if task.single]
+    if tasks == "composite":
+        return [tuple(pair) for pair in COMPOSITES]
+    if isinstance(tasks, str):
+        tasks = [tasks]
+    out = []
+    for entry in tasks:
+        parts = tuple(str(entry).split("+"))
+        for p in parts:
+            if p not in TASKS:
+                raise ValueError(f"tasks: unknown task {p!r} in {entry!r}; expected ids like 'mine:oak_log' "
+                                 "or composites like 'mine:oak_log+craft:crafting_table'")
+        if len(parts) > 1 and parts not in {tuple(c) for c in COMPOSITES}:
+            known = ["+".join(c) for c in COMPOSITES]
+            raise ValueError(f"tasks: {entry!r} is not one of the registry's composites {known}")
+        out.append(parts)
+    return out
+
+
+def plan_episodes(name: str, switching: str, task_sets: list[tuple[str, ...]], episodes_per_task: int,
+                  seed: int) -> list[EpisodeSpec]:
+    return [EpisodeSpec(f"{name}|{switching}|{'+'.join(ts)}|{i:04d}", ts, episode_seed("e2", seed, i))
+            for ts in task_sets for i in range(episodes_per_task)]
+
+
+def read_finished(path: Path) -> list[dict]:
+    """Finished episode records; a torn last line (a run killed mid-write) is cut off the file."""
+    if not path.is_file():
+        return []
+    data = path.read_bytes()
+    records, good = [], 0
+    for line in data.splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: line {len(records) + 1} is not JSON ({err})") from None
+        good += len(line)
+    if good < len(data):
+        with open(path, "r+b") as f:
+            f.truncate(good)
+    return records
+
+
+def _append(path: Path, record: dict) -> None:
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, switching: list[str],
+           tasks: str | list = "single", episodes_per_task: int = 10, names: list[str] | None = None,
+           readout: str = "full", stride: int = 4, greedy: bool = False, seed: int = 0, batch_size: int = 8,
+           videos_per_task: int = 2, horizon: int | None = None,
+           progress: bool | None = None) -> tuple[list[dict], dict]:
+    """Run (or resume) every (export, switching) pair; returns all episode records and the measured speeds.
+
+    ``horizon`` shortens T_max (600 single / 1800 composite) for smoke runs only.
+    """
+    out = Path(out)
+    progress = sys.stderr.isatty() if progress is None else progress
+    if names and len(names) != len(exports):
+        raise ValueError(f"names: {len(names)} names for {len(exports)} exports")
+    task_sets = resolve_task_sets(tasks)
+    calib = CalibrationFile.load(calibration) if calibration else None
+    if "cd" in switching and calib is None:
+        raise ValueError("switching 'cd' needs --calibration (the calibration.json written by --mode e1)")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / EPISODES_FILE
+    finished = read_finished(path)
+    done = {r["key"] for r in finished}
+    stats = {}
+    for i, export in enumerate(exports):
+        policy = EvalPolicy.load(export, names[i] if names else None)
+        method = policy.method_names((readout,))[0]
+        rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
+            if calib is not None and "cd" in switching else None
+        learnable = None
+        if rule is not None and rule.kernel == "learnable":
+            learnable = LearnableReadout.from_json(calib.entry(method).learnable, f"{calibration}: methods.{method}")
+        for mode in switching:
+            specs = plan_episodes(policy.name, mode, task_sets, episodes_per_task, seed)
+            todo = [s for s in specs if s.key not in done]
+            video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
+
+            def make_env(spec, video_keys=video_keys):
+                env = TestbedEnv(spec.tasks, max_steps=horizon)
+                if spec.key in video_keys:
+                    env.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))
+                return env
+
+            def on_done(result, env, mode=mode, policy=policy):
+                env.close()
+                record = {"key": result.spec.key, "export": policy.name, "switching": mode, "how_on": policy.how_on,
+                          "tasks": list(result.spec.tasks), "seed": result.spec.seed,
+                          "first_success": result.first_success, "switch_step": result.switch_step,
+                          "success": result.success, "length": result.length}
+                _append(path, record)
+                finished.append(record)
+
+            _, speed = run_episodes(policy, todo, make_env, switching=mode, rule=rule if mode == "cd" else None,
+                                    stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
+                                    learnable=learnable, on_done=on_done, progress=progress)
+            stats[f"{policy.name}|{mode}"] = speed
+    return finished, stats

@@ -1,0 +1,124 @@
+"""What ``vla_scripts/evaluate.py`` runs: the three modes wired from their modules, with files written safely.
+
+- ``e1``: score files (any detector) or banks + exports -> ``calibration.json`` (dev only; or a
+  frozen one given with ``--calibration``), ``results.json``, ``table.md``, ``scores_*.jsonl``.
+- ``e2``: exports in closed loop on the testbed, FS and/or CD -> ``episodes.jsonl`` (resumable),
+  ``results.json``, ``table.md``, ``videos/``.
+- ``audit``: one export on one bank -> a PNG per episode, ``audit.jsonl``, ``reliability.png`` +
+  ``reliability.json``.
+Every run also writes ``evaluate_config.json`` (the whole config) and ``speed.json`` (measured
+frames/s or env-steps/s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from prismatic_cab.eval.config import EvaluateConfig
+from prismatic_cab.util.io import atomic_write_json, atomic_write_text
+
+
+def run_evaluation(cfg: EvaluateConfig) -> dict:
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = sys.stderr.isatty()
+    atomic_write_json(out / f"evaluate_config_{cfg.mode}.json", dataclasses.asdict(cfg))
+    if cfg.mode == "e1":
+        summary = _e1(cfg, out, progress)
+    elif cfg.mode == "e2":
+        summary = _e2(cfg, out, progress)
+    else:
+        summary = _audit(cfg, out, progress)
+    return summary
+
+
+def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
+    from prismatic_cab.eval.calibration import CalibrationFile
+    from prismatic_cab.eval.e1 import evaluate_e1, run_e1
+
+    frozen = CalibrationFile.load(cfg.calibration) if cfg.calibration else None
+    method_info, speeds = None, {}
+    if cfg.exports:
+        from prismatic_cab.eval.e1_exports import score_exports
+
+        dev_scores, test_scores, method_info, speeds = score_exports(
+            cfg.exports, cfg.dev_bank or None, cfg.test_bank, out, names=cfg.names or None,
+            readouts=tuple(cfg.readouts), stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
+            batch_size=cfg.batch_size, frozen=frozen, progress=progress)
+        atomic_write_json(out / "speed.json", {"e1_scoring": speeds})
+    else:
+        dev_scores, test_scores = cfg.dev_scores or None, cfg.test_scores
+    if frozen is not None:
+        results = evaluate_e1(test_scores, frozen, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
+                              method_info=method_info)
+    else:
+        try:
+            results = run_e1(dev_scores, test_scores, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
+                             L_grid=cfg.L_grid, method_info=method_info, recalibrate=cfg.recalibrate)
+        except FileExistsError as err:
+            raise ValueError(f"{err} (or --recalibrate true)") from None
+    return {"mode": "e1", "out": str(out), "methods": {m: r["test"]["f1"] for m, r in results["methods"].items()},
+            "results": str(out / "results.json"), "table": str(out / "table.md"),
+            "calibration": str(cfg.calibration or out / "calibration.json"), "speed": speeds}
+
+
+def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
+    from prismatic_cab.eval.e2 import run_e2
+    from prismatic_cab.eval.e2_metrics import summarize_e2
+
+    records, speeds = run_e2(cfg.exports, out, calibration=cfg.calibration or None, switching=cfg.switching,
+                             tasks=cfg.task_spec(), episodes_per_task=cfg.episodes_per_task,
+                             names=cfg.names or None, readout=cfg.readout, stride=cfg.stride, greedy=cfg.greedy,
+                             seed=cfg.seed, batch_size=cfg.batch_size, videos_per_task=cfg.videos_per_task,
+                             horizon=cfg.horizon or None, progress=progress)
+    how = {r["export"]: bool(r["how_on"]) for r in records}
+    summary = summarize_e2(records, cfg.bootstrap, cfg.seed, how=how)
+    atomic_write_json(out / "results.json", {"entries": summary["entries"]})
+    atomic_write_text(out / "table.md", summary["table_md"])
+    atomic_write_json(out / "speed.json", {"e2": speeds})
+    return {"mode": "e2", "out": str(out), "episodes": len(records), "results": str(out / "results.json"),
+            "table": str(out / "table.md"), "videos": str(out / "videos"), "speed": speeds}
+
+
+def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
+    from prismatic_cab.eval import audit
+    from prismatic_cab.eval.bank import Bank, read_episode
+    from prismatic_cab.eval.calibration import CalibrationFile
+    from prismatic_cab.eval.policy import EvalPolicy
+    from prismatic_cab.eval.scoring import score_episodes
+
+    policy = EvalPolicy.load(cfg.export, cfg.names[0] if cfg.names else None)
+    if not policy.is_bpt:
+        raise ValueError(f"export {cfg.export}: the audit plots a BPT posterior; this export's head is {policy.head}")
+    bank = Bank.load(cfg.bank)
+    by_name = {e.recording: e for e in bank.episodes}
+    missing = [e for e in cfg.episodes if e not in by_name]
+    if missing:
+        raise ValueError(f"episodes: {missing} are not in {cfg.bank}/bank.json")
+    chosen = [by_name[e] for e in cfg.episodes] or list(bank.episodes[:4])
+    method = policy.method_names((cfg.readout,))[0]
+    if cfg.calibration:
+        rule = CalibrationFile.load(cfg.calibration).rule_for(method, policy.head, policy.bpt_window, cfg.readout)
+    else:
+        raise ValueError("audit: --calibration is needed (the frozen rule whose theta and L are drawn)")
+    vocab = policy.policy.completion_head.vocab
+    rows, posteriors, t_stars = [], [], []
+    for e in bank.episodes if len(bank.episodes) <= 200 else chosen:
+        data = read_episode(bank, e, policy.preprocessing, policy.policy.action_tokenizer)
+        [o] = score_episodes(policy, [data], stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
+                             batch_size=cfg.batch_size)
+        posteriors.append(o.posteriors)
+        t_stars.append(e.t_star)
+        if e in chosen:
+            name = e.recording.replace("/", "_")
+            rows.append(audit.episode_audit(o.posteriors, vocab, rule, o.scores(policy, cfg.readout), e.t_star,
+                                            f"{method} on {e.recording} ({e.task})", out / f"audit_{name}.png",
+                                            heatmap=cfg.heatmap))
+    audit.write_jsonl(out / "audit.jsonl", rows)
+    table = audit.reliability(posteriors, t_stars, vocab)
+    atomic_write_json(out / "reliability.json", table)
+    audit.reliability_plot(table, out / "reliability.png", f"{policy.name} on {bank.split}")
+    return {"mode": "audit", "out": str(out), "plots": [r["plot"] for r in rows],
+            "reliability": str(out / "reliability.png"), "ece": table["ece"]}

@@ -1,0 +1,68 @@
+"""Evaluation sees frames exactly as training did: one preprocessing path for live renders and recordings."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from prismatic_cab.data.preprocess import FramePreprocessing, rgb_to_yuv420
+from prismatic_cab.data.vpt.video import decode_frames
+from prismatic_cab.data.vpt.writer import RecordingWriter
+from prismatic_cab.eval.envs import TestbedEnv
+from prismatic_cab.sim.experts import make_expert
+
+
+def _episode(steps: int = 40):
+    """Live frames + GUI/cursor state of a crafting episode (the GUI opens, so the cursor is drawn)."""
+    env = TestbedEnv(("craft:crafting_table",))
+    frame = env.reset(11)
+    expert = make_expert(env.env, seed=11)
+    frames = []
+    for _ in range(steps):
+        frames.append(frame)
+        frame = env.step(expert())
+    assert any(f.gui_open for f in frames), "the episode must show a GUI so the cursor path is exercised"
+    return frames
+
+
+def _record(tmp_path, frames, crf: int):
+    writer = RecordingWriter(tmp_path, f"ep-crf{crf}", crf=crf)
+    for f in frames:
+        writer.add_frame(f.rgb)
+        writer.add_line({})
+    mp4, _ = writer.close()
+    return mp4
+
+
+def test_live_frame_and_lossless_recording_give_identical_model_input(tmp_path):
+    frames = _episode()
+    mp4 = _record(tmp_path, frames, crf=0)  # lossless H.264: any difference would be the preprocessing's
+    gui = np.array([f.gui_open for f in frames])
+    cursor = np.array([f.cursor_xy for f in frames])
+    prep = FramePreprocessing(224, jpeg_quality=90)
+    recorded = decode_frames(mp4, 224, gui_open=gui, cursor_xy=cursor)
+    from prismatic_cab.data.preprocess import jpeg_roundtrip
+
+    recorded = np.stack([jpeg_roundtrip(x, 90) for x in recorded])
+    live = np.stack([prep.from_render(f.rgb, f.gui_open, f.cursor_xy) for f in frames])
+    assert recorded.shape == live.shape == (len(frames), 224, 224, 3)
+    assert np.array_equal(recorded, live)
+    # the cursor is really drawn on GUI frames (same frame without the overlay differs)
+    i = int(np.argmax(gui))
+    bare = prep.from_render(frames[i].rgb, False, frames[i].cursor_xy)
+    assert not np.array_equal(bare, live[i])
+
+
+def test_lossy_recording_stays_close_and_yuv_path_is_the_encoders(tmp_path):
+    frames = _episode(20)
+    mp4 = _record(tmp_path, frames, crf=23)
+    prep = FramePreprocessing(224, jpeg_quality=None)
+    recorded = decode_frames(mp4, 224)
+    live = np.stack([prep.from_render(f.rgb) for f in frames])
+    assert np.abs(recorded.astype(int) - live).mean() < 3.0  # only the codec's loss remains
+    # rgb -> yuv420p is what the recorder's encoder stores (lossless mode decodes to the same planes)
+    import av
+
+    lossless = _record(tmp_path, frames, crf=0)
+    with av.open(str(lossless)) as c:
+        planes = [fr.to_ndarray(format="yuv420p") for fr in c.decode(video=0)]
+    assert all(np.array_equal(p, rgb_to_yuv420(f.rgb)) for p, f in zip(planes, frames))

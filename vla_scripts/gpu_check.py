@@ -49,13 +49,12 @@ from prismatic_cab.training.optim.materialize import get_optimizer
 from prismatic_cab.util.cli import run_cli
 from prismatic_cab.util.io import atomic_write_json
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_train import SIZES as BENCH_SIZES  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-# the compute-bound "small" config of bench_train.py: the tiny model with a wider, deeper decoder
-SMALL_OVERRIDES = ("--model.backbone.text_hidden_size", "256", "--model.backbone.text_intermediate_size", "1024",
-                   "--model.backbone.text_num_layers", "4", "--model.backbone.text_num_heads", "4",
-                   "--model.backbone.text_head_dim", "64")
-SIZES = {"tiny": (str(ROOT / "configs" / "cab_tiny.yaml"), ()),
-         "small": (str(ROOT / "configs" / "cab_tiny.yaml"), SMALL_OVERRIDES)}
+# the tiny config and bench_train.py's compute-bound "small" variant of it (wider, deeper decoder)
+SIZES = {name: (str(ROOT / "configs" / "cab_tiny.yaml"), overrides) for name, overrides in BENCH_SIZES.items()}
 
 
 @dataclass

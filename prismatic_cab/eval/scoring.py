@@ -113,9 +113,9 @@ def score_episodes(policy: EvalPolicy, data: list[EpisodeData], *, stride: int =
         chunk = queries[lo: lo + batch_size]
         batch = _query_batch(policy, data, chunk, stride, text)
         if policy.is_bpt and policy.how_on:
-            probs, prefix = None, model.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
+            probs, cached = None, model.cache_prefix(*model.embed_prefix(batch.frames, batch.text_ids, batch.text_mask))
             for j in range(stride):  # step j's token is drawn before step j+1 is read
-                probs = model(batch, prefix=prefix).completion.float().softmax(-1)
+                probs = model.completion_from_cache(cached, batch).float().softmax(-1)
                 u = torch.stack([uniforms[q.row][min(q.start + j, data[q.row].episode.length - 1)] for q in chunk])
                 batch.bpt_ids[:, j] = draw_from_posterior(probs[:, j], u.to(probs.device), greedy)
             result = probs

@@ -144,6 +144,40 @@ class CaBPolicy(nn.Module):
         return out.last_hidden_state
 
     @torch.no_grad()
+    def cache_prefix(self, prefix: torch.Tensor, segments: torch.Tensor):
+        """Encode a prefix once into a KV cache; returns (cache, prefix key mask, prefix length)."""
+        from transformers import DynamicCache
+
+        cache = DynamicCache(config=self.decoder.config)
+        valid = segments != int(Segment.PAD)
+        self.decode_step(prefix, segments, cache, positions_from_valid(valid))
+        return cache, valid, prefix.shape[1]
+
+    @torch.no_grad()
+    def completion_from_cache(self, cached, batch: PolicyBatch) -> torch.Tensor:
+        """Completion outputs of a teacher-forced suffix over a cached prefix (equals ``forward(batch).completion``).
+
+        The cache is cropped back to the prefix first, so one prefix serves many suffixes (evaluation
+        re-reads a chunk after each drawn BPT token without re-encoding frames and instruction).
+        """
+        cache, prefix_valid, prefix_len = cached
+        extra = cache.get_seq_length() - prefix_len
+        if extra > 0:
+            cache.crop(-extra)  # drop the previous suffix (negative = tokens to remove, in this transformers)
+        layout = self.layout(batch.chunk_len)
+        suffix = self.suffix_embed(layout.segments, layout.token_ids(batch.bpt_ids, batch.button_ids,
+                                                                     batch.mouse_ids))
+        batch_size, n, device = len(prefix_valid), layout.length, prefix_valid.device
+        causal = torch.ones(n, n, dtype=torch.bool, device=device).tril()
+        allowed = torch.cat([prefix_valid[:, None, :].expand(-1, n, -1), causal[None].expand(batch_size, -1, -1)], 2)
+        suffix_valid = torch.ones(batch_size, n, dtype=torch.bool, device=device)
+        positions = positions_from_valid(torch.cat([prefix_valid, suffix_valid], 1))[:, prefix_len:]
+        dtype = self.projector.linear.weight.dtype
+        hidden = self.decoder(inputs_embeds=suffix.to(dtype), attention_mask=additive_mask(allowed, dtype),
+                              position_ids=positions, use_cache=True, **{self._cache_arg: cache}).last_hidden_state
+        return self.completion_head(hidden[:, layout.positions(Readout.COMPLETION).to(device)])
+
+    @torch.no_grad()
     def predict(self, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: torch.Tensor, **kwargs):
         """BPT posterior of the current step and an action chunk (see ``models.inference.predict``)."""
         from prismatic_cab.models.inference import predict

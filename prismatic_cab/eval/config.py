@@ -40,6 +40,7 @@ class EvaluateConfig:
     episodes_per_task: int = 10
     readout: str = "full"                 # the BPT readout whose calibrated rule CD switches by
     videos_per_task: int = 2
+    env: str = "testbed"                  # testbed | minestudio (the real game; needs MineStudio + Java)
     horizon: int = 0                      # 0 = the paper's T_max (600 single / 1800 composite); smoke runs only
     # --- audit -------------------------------------------------------------------------------------
     export: str = ""
@@ -55,6 +56,7 @@ class EvaluateConfig:
         require(self.batch_size >= 1, "batch_size", "an integer >= 1", self.batch_size)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.horizon >= 0, "horizon", "an integer >= 0 (0 = the paper's T_max)", self.horizon)
+        require_choice(self.env, "env", ("testbed", "minestudio"))
         require(self.videos_per_task >= 0, "videos_per_task", "an integer >= 0", self.videos_per_task)
         for r in self.readouts:
             require_choice(r, "readouts", BPT_READOUTS)

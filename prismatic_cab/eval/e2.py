@@ -26,6 +26,7 @@ from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
 from prismatic_cab.sim.seeds import episode_seed
 
 EPISODES_FILE = "episodes.jsonl"
+ENVIRONMENTS = ("testbed", "minestudio")
 
 
 def resolve_task_sets(tasks: str | list) -> list[tuple[str, ...]]:
@@ -86,12 +87,15 @@ def _append(path: Path, record: dict) -> None:
 def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, switching: list[str],
            tasks: str | list = "single", episodes_per_task: int = 10, names: list[str] | None = None,
            readout: str = "full", stride: int = 4, greedy: bool = False, seed: int = 0, batch_size: int = 8,
-           videos_per_task: int = 2, horizon: int | None = None,
+           videos_per_task: int = 2, horizon: int | None = None, env: str = "testbed",
            progress: bool | None = None) -> tuple[list[dict], dict]:
     """Run (or resume) every (export, switching) pair; returns all episode records and the measured speeds.
 
-    ``horizon`` shortens T_max (600 single / 1800 composite) for smoke runs only.
+    ``horizon`` shortens T_max (600 single / 1800 composite) for smoke runs only. ``env`` is
+    ``testbed`` (videos are recorded) or ``minestudio`` (the real game; see ``minestudio_env``).
     """
+    if env not in ENVIRONMENTS:
+        raise ValueError(f"env: expected one of {list(ENVIRONMENTS)}, got {env!r}")
     out = Path(out)
     progress = sys.stderr.isatty() if progress is None else progress
     if names and len(names) != len(exports):
@@ -118,7 +122,11 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             todo = [s for s in specs if s.key not in done]
             video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
 
-            def make_env(spec, video_keys=video_keys):
+            def make_env(spec, video_keys=video_keys, env=env):
+                if env == "minestudio":
+                    from prismatic_cab.eval.minestudio_env import MineStudioEnv
+
+                    return MineStudioEnv(spec.tasks, max_steps=horizon)
                 env = TestbedEnv(spec.tasks, max_steps=horizon)
                 if spec.key in video_keys:
                     env.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))

@@ -72,7 +72,7 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
                              tasks=cfg.task_spec(), episodes_per_task=cfg.episodes_per_task,
                              names=cfg.names or None, readout=cfg.readout, stride=cfg.stride, greedy=cfg.greedy,
                              seed=cfg.seed, batch_size=cfg.batch_size, videos_per_task=cfg.videos_per_task,
-                             horizon=cfg.horizon or None, progress=progress)
+                             horizon=cfg.horizon or None, env=cfg.env, progress=progress)
     how = {r["export"]: bool(r["how_on"]) for r in records}
     summary = summarize_e2(records, cfg.bootstrap, cfg.seed, how=how)
     atomic_write_json(out / "results.json", {"entries": summary["entries"]})

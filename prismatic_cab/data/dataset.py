@@ -67,6 +67,11 @@ class CropDataset(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.examples)
 
+    @property
+    def root(self) -> str:
+        """The shard folder as given: a local path or an fsspec URL."""
+        return self.folder.root
+
     def _read(self, seg: dict, member: str, lo: int = 0, hi: int | None = None) -> bytes:
         if os.getpid() != self._pid:  # a forked worker shares no file offsets or HTTP sessions with its parent
             self._files, self._pid = {}, os.getpid()

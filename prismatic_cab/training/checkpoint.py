@@ -3,7 +3,7 @@
 Layout: ``run_dir/checkpoints/step-NNNNNN/`` holds the DCP shards of the trainable model weights,
 the optimizer state and the registered ``Stateful`` objects (loader, scheduler, step counters),
 ``train_state.json`` (step, world size, the experiment config: what export and the resume checks
-read), ``rng-rank<r>.pt`` per rank and ``checksums.json`` (size + BLAKE2b of every file). A save
+read), ``rng-rank<r>.pt`` per rank and ``checksums.json`` (size + SHA-256 of every file). A save
 goes to ``step-NNNNNN.tmp``; only when every rank has finished does rank 0 write ``COMPLETE``,
 rename the folder and update ``latest``, then prune to the last N. A run killed mid-save leaves a
 ``.tmp`` folder that is never read, so resume falls back to the previous complete checkpoint.

@@ -1,11 +1,14 @@
-"""Checksum manifest of a checkpoint folder: every file's size and BLAKE2b hash, verified before it is read.
+"""Checksum manifest of a checkpoint folder: every file's size and SHA-256, verified before it is read.
 
 Why: 8 bytes of 0xFF written into a ``.distcp`` file became NaN weights that resume and export both
 accepted. Each rank hashes the files it has just written (its ``__<rank>_*.distcp`` shards and
 ``rng-rank<rank>.pt``; rank 0 also ``.metadata`` and ``train_state.json``), so the work is spread
 like the save itself; rank 0 writes ``checksums.json`` before ``COMPLETE``. Verification splits
-the files round-robin over the ranks that resume (all files when one process exports). BLAKE2b
-from ``hashlib``: no extra dependency, and faster than SHA-256 on CPUs without SHA extensions.
+the files round-robin over the ranks that resume (all files when one process exports).
+
+SHA-256 from ``hashlib`` (OpenSSL): no extra dependency, and on CPUs with SHA extensions (SHA-NI:
+recent Xeons and EPYCs, this lab's CPU) 2.2x faster than ``hashlib.blake2b`` -- measured here on a
+3 GiB file, 880 vs 400 MiB per CPU-second (README, "What is refused and why").
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import json
 from pathlib import Path
 
 CHECKSUMS = "checksums.json"
-ALGORITHM = "blake2b-256"
+ALGORITHM = "sha256"
 _BLOCK = 8 << 20
 
 
@@ -24,7 +27,7 @@ class ChecksumError(ValueError):
 
 
 def hash_file(path: Path) -> str:
-    h = hashlib.blake2b(digest_size=32)
+    h = hashlib.sha256()
     buf = bytearray(_BLOCK)
     view = memoryview(buf)
     with open(path, "rb", buffering=0) as f:

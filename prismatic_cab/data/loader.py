@@ -84,9 +84,3 @@ class ShardLoader:
         shutdown = getattr(iterator, "_shutdown_workers", None)
         if shutdown is not None:
             shutdown()
-
-    def __enter__(self) -> ShardLoader:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

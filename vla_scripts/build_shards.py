@@ -3,8 +3,9 @@
     python vla_scripts/build_shards.py --input DIR --output DIR [--tasks '[mine:oak_log, craft:stick]'] \
         [--workers W] [--strict true]
 
-Rerunning into the same output resumes: finished shards are kept. The last line printed is a JSON
-summary (counts, output folder).
+Rerunning into the same output resumes: finished shards are kept, if the settings and recordings
+are the ones the output was started with (else refused; ``--overwrite true`` rebuilds). The last
+line printed is a JSON summary (counts, output folder).
 """
 
 from __future__ import annotations

@@ -5,7 +5,9 @@
         --global_batch_size 8 --per_device_batch_size 2 --optimizer.type adamw
 
 ``--resume true`` continues from ``run_dir``'s latest complete checkpoint (also on another world
-size). The last line printed (rank 0) is a JSON summary.
+size); a resume that changes a training field must list it (``--resume_overrides '[max_steps]'``).
+A used ``run_dir`` needs ``--resume true`` or ``--overwrite true``, and one run at a time holds it.
+The last line printed (rank 0) is a JSON summary; a refusal is one ``error: ...`` line, exit code 2.
 """
 
 from __future__ import annotations

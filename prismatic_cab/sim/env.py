@@ -29,7 +29,7 @@ import numpy as np
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
 from prismatic_cab.sim import gui as G
-from prismatic_cab.sim.items import BLOCKS, TOOL_TIER, WEAPON_DAMAGE
+from prismatic_cab.sim.items import BLOCKS, PICKAXE_SPEED, TOOL_TIER, WEAPON_DAMAGE
 from prismatic_cab.sim.mobs import step_arrows, step_mob
 from prismatic_cab.sim.render import Renderer
 from prismatic_cab.sim.tasks import resolve
@@ -186,7 +186,7 @@ class MinecraftLikeEnv(gym.Env):
         if block.name == "bedrock":
             return
         tier = self._tool_tier()
-        rate = 3.0 if tier >= 1 and block.tier >= 1 else 1.0
+        rate = PICKAXE_SPEED[tier] if tier >= 1 and block.tier >= 1 else 1.0
         progress = (self.mining[1] if self.mining[0] == cell else 0) + rate
         if progress < block.hardness:
             self.mining = (cell, progress)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 class Block:
     name: str
     rgb: tuple[int, int, int]
-    hardness: int          # attack steps to break by hand (a pickaxe mines pickaxe blocks 3x faster)
+    hardness: int          # attack steps to break by hand (pickaxes mine pickaxe blocks faster: PICKAXE_SPEED)
     drop: str
     tier: int = 0          # pickaxe tier needed for the drop and the stat (0: anything, even the hand)
 
@@ -38,6 +38,8 @@ BLOCK_ID = {b.name: i for i, b in BLOCKS.items()}
 ORE_SPECKLE = {"coal_ore": (25, 25, 25), "iron_ore": (216, 175, 147), "diamond_ore": (90, 230, 225),
                "obsidian": (70, 40, 100)}
 TOOL_TIER = {"wooden_pickaxe": 1, "stone_pickaxe": 2, "iron_pickaxe": 3, "diamond_pickaxe": 4}
+#: progress per attack step on a pickaxe block with the best pickaxe of this tier (the hand does 1)
+PICKAXE_SPEED = {1: 3.0, 2: 3.0, 3: 4.0, 4: 6.0}
 #: melee damage per hit of the best weapon held (the hand does 1)
 WEAPON_DAMAGE = {"wooden_sword": 4, "stone_sword": 5, "iron_sword": 6, "diamond_sword": 7}
 

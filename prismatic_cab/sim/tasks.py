@@ -48,8 +48,9 @@ _GROUP_CUES = {
 _TASK_CUES = {
     "mine:iron_ore": Cues("", "", "a wooden pickaxe would break it without a drop or a stat"),
     "mine:diamond_ore": Cues("", "", "an iron pickaxe is needed: a weaker one breaks it with no drop and no stat"),
-    "mine:obsidian": Cues("a long crack build-up (60 steps with the pickaxe)", "",
-                          "only a diamond pickaxe harvests it; the event comes late after a long, slow cue"),
+    "mine:obsidian": Cues("a long crack build-up (30 steps with the diamond pickaxe)", "",
+                          "only a diamond pickaxe harvests it; the event comes late after a long, slow cue, "
+                          "and any interruption of the attack restarts it"),
     "mine:dirt": Cues("", "", "soft: six steps of cracks, the event follows the first hit closely"),
     "mine:sand": Cues("", "", "soft: six steps of cracks, the event follows the first hit closely"),
     "combat:zombie": Cues("the player's hearts drop as it hits back", ""),

@@ -279,17 +279,15 @@ def _no_space_at_step_2(monkeypatch):
 def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_previous_checkpoint(demo_shards, tmp_path,
                                                                                 monkeypatch, logged):
     _no_space_at_step_2(monkeypatch)
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(checkpoint_module.shutil, "disk_usage", lambda p: usage._replace(free=1000))
     run_dir = tmp_path / "run"
     with pytest.raises(CheckpointError, match=rf"^checkpoint step 2 could not be written to {run_dir}: no space left "
-                                              r"\([\d.]+ MB free, the last checkpoint took [\d.]+ MB\)$"):
+                                              r"\(0\.0 MB free, the last checkpoint took [\d.]+ MB\)$"):
         run(demo_shards, run_dir, max_steps=3)
     assert latest(run_dir) == "step-000001" and not (run_dir / "checkpoints" / "step-000002.tmp").exists()
-    monkeypatch.undo()  # the disk has room again, but reports less than the last checkpoint took
-    usage = shutil.disk_usage(run_dir)
-    monkeypatch.setattr(checkpoint_module.shutil, "disk_usage", lambda p: usage._replace(free=1000))
-    run(demo_shards, run_dir, max_steps=1, overwrite="true")
-    run(demo_shards, run_dir, max_steps=2, resume="true", resume_overrides="[max_steps]")
-    assert any("MB free, less than the last checkpoint's" in m for m in logged)
+    warned = [m for m in logged if "MB free, less than the last checkpoint's" in m]
+    assert len(warned) == 1 and "saving step 2 may run out of space" in warned[0]
 
 
 def test_a_real_full_disk_is_one_line(demo_shards, tmp_path):

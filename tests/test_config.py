@@ -68,11 +68,10 @@ def test_bad_values_name_the_field(args, field):
     (["--model.backbone.type", "llama"], ["paligemma-3b-pt-224", "paligemma-tiny"]),
     (["--model.completion.type", "oracle"], ["bpt", "binary", "hazard", "progress", "signed-distance"]),
 ])
-def test_unknown_ids_list_the_allowed_ones(args, allowed, capsys):
-    with pytest.raises(SystemExit):
+def test_unknown_ids_list_the_allowed_ones(args, allowed):
+    with pytest.raises(ValueError, match=rf"command line: {args[0]}: expected one of") as err:
         parse_cli(ExperimentConfig, args)
-    err = capsys.readouterr().err
-    assert "invalid choice" in err and all(a in err for a in allowed)
+    assert all(a in str(err.value) for a in allowed) and "\n" not in str(err.value)
 
 
 def test_errors_name_the_config_file(tmp_path):

@@ -9,7 +9,7 @@ from typing import Sequence, TypeVar
 import draccus
 
 from prismatic_cab.conf.model import ModelConfig
-from prismatic_cab.conf.yaml_check import check_yaml_config
+from prismatic_cab.conf.yaml_check import check_cli_choices, check_yaml_config
 
 T = TypeVar("T")
 
@@ -27,6 +27,7 @@ def load_experiment_config(config_class: type[T], config_path: str | Path | None
         raise FileNotFoundError(f"config file not found: {config_path}")
     if config_path is not None:
         check_yaml_config(config_class, config_path)
+    check_cli_choices(config_class, list(args))
     try:
         return draccus.parse(config_class=config_class, config_path=config_path, args=list(args))
     except (ValueError, draccus.utils.ParsingError) as err:

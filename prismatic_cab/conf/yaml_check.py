@@ -3,7 +3,8 @@
 Why: draccus reports an empty file as ``TypeError``/``AttributeError``, a YAML syntax error over
 several lines, and a mistyped registry id (``type: paligema-tiny``) as just ``'paligema-tiny'``.
 Here the file must be a YAML mapping, and every ``type:`` under a registry field must be one of
-that registry's ids.
+that registry's ids; ``check_cli_choices`` does the same for ``--x.type`` overrides, so a typo
+there is one line too instead of argparse's usage block.
 """
 
 from __future__ import annotations
@@ -35,7 +36,25 @@ def check_yaml_config(config_class: type, path: str | Path) -> None:
     _check_choices(config_class, data, "", path)
 
 
-def _check_choices(cls: type, data: dict, prefix: str, path: Path) -> None:
+def check_cli_choices(config_class: type, args: list[str]) -> None:
+    """``--a.b.type ID`` overrides must name a registered id: ``ValueError('--a.b.type: expected one of ...')``."""
+    tree: dict = {}
+    for i, arg in enumerate(args):
+        if not arg.startswith("--"):
+            continue
+        key, _, value = arg[2:].partition("=")
+        if not key.endswith(".type") and key != "type":
+            continue
+        if not value and i + 1 < len(args):
+            value = args[i + 1]
+        node = tree
+        for part in key.split(".")[:-1]:
+            node = node.setdefault(part, {})
+        node["type"] = value
+    _check_choices(config_class, tree, "", "command line", flag="--")
+
+
+def _check_choices(cls: type, data: dict, prefix: str, path, flag: str = "") -> None:
     if not dataclasses.is_dataclass(cls):
         return
     hints = typing.get_type_hints(cls)
@@ -49,6 +68,6 @@ def _check_choices(cls: type, data: dict, prefix: str, path: Path) -> None:
             choices = kind.get_known_choices()
             chosen = value.get("type", kind.default_choice_name() if hasattr(kind, "default_choice_name") else None)
             if chosen not in choices:
-                raise ValueError(f"{path}: {name}.type: expected one of {sorted(choices)}, got {chosen!r}")
+                raise ValueError(f"{path}: {flag}{name}.type: expected one of {sorted(choices)}, got {chosen!r}")
             kind = choices[chosen]
-        _check_choices(kind, value, f"{name}.", path)
+        _check_choices(kind, value, f"{name}.", path, flag)

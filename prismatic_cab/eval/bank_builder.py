@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import sys
-import warnings
 import zlib
 from pathlib import Path
 
@@ -168,23 +167,27 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     for group in sorted({e.group for e in bank.episodes}):
         no_event = 1.0 - rates[group]["event_rate"]
         if no_event < LOW_NO_EVENT_RATE:
-            warnings.warn(f"bank {out}: group {group} has {no_event:.0%} no-event episodes (< "
-                          f"{LOW_NO_EVENT_RATE:.0%}): False Completion rests on few episodes; raise the "
-                          "experts' noise or add weaker behaviours", stacklevel=2)
+            print(f"warning: bank {out}: group {group} has {no_event:.0%} no-event episodes (< "
+                  f"{LOW_NO_EVENT_RATE:.0%}): False Completion rests on few episodes; raise the experts' noise "
+                  "or add weaker behaviours", file=sys.stderr)
     return {"out": str(out), "split": split, "episodes": len(episodes), "event_rates": rates}
 
 
 def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
     """Make a folder of VPT recordings (e.g. real contractor data) a bank: t* from each task's stat counter.
 
-    Every recording is taken once per task in ``tasks``, with switching OFF by construction (they
-    are fixed trajectories); its first success is the first line whose stat exceeds its value on
-    the first line, as the shard builder finds events.
+    Every recording is one episode of the one task in ``tasks`` (a recording is a bank episode's
+    id, so it cannot be listed once per task: index one folder per task), with switching OFF by
+    construction (they are fixed trajectories); its first success is the first line whose stat
+    exceeds its value on the first line, as the shard builder finds events.
     """
     from prismatic_cab.data.shards.scan import find_recordings
     from prismatic_cab.data.vpt import read_jsonl
     from prismatic_cab.data.vpt.jsonl import stat_series
 
+    if len(tasks) != 1:
+        raise ValueError(f"tasks: index_recordings takes exactly one task (a recording is one bank episode), "
+                         f"got {list(tasks)}; index one folder per task")
     root = Path(root)
     episodes = []
     for recording in find_recordings(root):

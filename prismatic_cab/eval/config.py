@@ -34,6 +34,7 @@ class EvaluateConfig:
     stride: int = 4                       # query every `stride` steps (the paper's inference stride)
     greedy: bool = False                  # argmax BPT tokens / actions instead of sampling
     batch_size: int = 16                  # queries (E1) or episodes (E2) per policy call
+    num_threads: int = 0                  # torch intra-op threads on CPU (0 = torch's default); tiny models: 1
     # --- E2 ----------------------------------------------------------------------------------------
     switching: list[str] = field(default_factory=lambda: ["fs", "cd"])
     tasks: str = "single"                 # single | composite | '[mine:oak_log, mine:oak_log+craft:crafting_table]'
@@ -53,6 +54,7 @@ class EvaluateConfig:
         require(bool(self.out), "out", "a results folder", self.out)
         require(self.bootstrap >= 0, "bootstrap", "an integer >= 0", self.bootstrap)
         require(self.stride >= 1, "stride", "an integer >= 1", self.stride)
+        require(self.num_threads >= 0, "num_threads", "an integer >= 0 (0 = torch's default)", self.num_threads)
         require(self.batch_size >= 1, "batch_size", "an integer >= 1", self.batch_size)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.horizon >= 0, "horizon", "an integer >= 0 (0 = the paper's T_max)", self.horizon)

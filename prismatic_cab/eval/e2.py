@@ -111,6 +111,12 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     stats = {}
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
+        sha = policy.weights_sha256
+        stale = sorted({r["key"].split("|")[0] for r in finished
+                        if r["export"] == policy.name and r.get("export_sha256") != sha})
+        if stale:
+            raise ValueError(f"{path}: episodes of {stale[0]!r} were run with other weights than {export} "
+                             f"(sha256 {sha[:12]}...); use another --out to evaluate this export")
         method = policy.method_names((readout,))[0]
         rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
             if calib is not None and "cd" in switching else None
@@ -134,7 +140,8 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
 
             def on_done(result, env, mode=mode, policy=policy):
                 env.close()
-                record = {"key": result.spec.key, "export": policy.name, "switching": mode, "how_on": policy.how_on,
+                record = {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
+                          "switching": mode, "how_on": policy.how_on,
                           "tasks": list(result.spec.tasks), "seed": result.spec.seed,
                           "first_success": result.first_success, "switch_step": result.switch_step,
                           "success": result.success, "length": result.length}

@@ -23,6 +23,10 @@ from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 def run_evaluation(cfg: EvaluateConfig) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    if cfg.num_threads:
+        import torch
+
+        torch.set_num_threads(cfg.num_threads)  # small models: per-op thread sync costs more than it saves
     progress = sys.stderr.isatty()
     atomic_write_json(out / f"evaluate_config_{cfg.mode}.json", dataclasses.asdict(cfg))
     if cfg.mode == "e1":

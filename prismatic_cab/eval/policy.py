@@ -51,6 +51,11 @@ class EvalPolicy:
 
     # --- what the method is --------------------------------------------------------------------
     @property
+    def weights_sha256(self) -> str:
+        """The export's weight hash (its manifest's, verified at load): which weights a result came from."""
+        return json.loads((self.export_dir / "manifest.json").read_text())["sha256"]
+
+    @property
     def head(self) -> str:
         """The completion head as calibration files name it: bpt, binary, hazard, progress, signed_distance."""
         return self.policy.cfg.completion.head_id.replace("-", "_")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,13 +138,18 @@ def score_bank(policy: EvalPolicy, bank: Bank, *, stride: int = 4, greedy: bool 
     start, steps = time.perf_counter(), 0
     bar = tqdm(total=sum(e.length for e in episodes), desc=f"score {policy.name} on {bank.split}", unit="frame",
                disable=not progress)
-    for lo in range(0, len(episodes), episodes_per_read):
-        data = [read_episode(bank, e, policy.preprocessing, policy.policy.action_tokenizer)
-                for e in episodes[lo: lo + episodes_per_read]]
-        results += score_episodes(policy, data, stride=stride, greedy=greedy, seed=seed, batch_size=batch_size)
-        done = sum(d.episode.length for d in data)
-        steps += done
-        bar.update(done)
+    read = lambda group: [read_episode(bank, e, policy.preprocessing, policy.policy.action_tokenizer)  # noqa: E731
+                          for e in group]
+    groups = [episodes[lo: lo + episodes_per_read] for lo in range(0, len(episodes), episodes_per_read)]
+    with ThreadPoolExecutor(max_workers=1) as pool:  # decode the next episodes while the policy scores these
+        pending = pool.submit(read, groups[0]) if groups else None
+        for i in range(len(groups)):
+            data = pending.result()
+            pending = pool.submit(read, groups[i + 1]) if i + 1 < len(groups) else None
+            results += score_episodes(policy, data, stride=stride, greedy=greedy, seed=seed, batch_size=batch_size)
+            done = sum(d.episode.length for d in data)
+            steps += done
+            bar.update(done)
     bar.close()
     seconds = time.perf_counter() - start
     speed = {"frames": steps, "seconds": round(seconds, 3), "frames_per_s": round(steps / max(seconds, 1e-9), 1)}

@@ -7,9 +7,11 @@ a chunk the suffix is conditioned on the actions actually executed -- on a bank,
 ones, teacher-forced -- and, for How-ON, on a BPT token drawn from the posterior just read out.
 
 Cost: the actions are known, so How-OFF and baseline exports need one teacher-forced forward per
-query; How-ON needs one per chunk step, because step j's BPT token is drawn from step j's
-posterior before step j+1 is read (not ``predict``'s token-by-token decode). ``stride=1`` gives
-one readout per step that depends on the frames and instruction only.
+query; How-ON needs one suffix pass per chunk step, because step j's BPT token is drawn from step
+j's posterior before step j+1 is read -- over one KV-cached prefix (``CaBPolicy.cache_prefix``), so
+frames and instruction are encoded once per query (not ``predict``'s token-by-token decode).
+``stride=1`` gives one readout per step that depends on the frames and instruction only. The next
+episodes are decoded in a background thread while the policy scores the current ones.
 
 Sampling is batch-invariant: step t of an episode draws its BPT token by inverse CDF from a
 uniform that depends only on (seed, recording, t), so a bank scores the same in any batch size or

@@ -56,8 +56,11 @@ def combat(ex, a: dict, target: str) -> None:
     if hit_mob is mob or (facing and dist < 3.0 and block is None):
         a["attack"] = int(env.attack_cooldown == 0 and ex.rng.random() < 0.8)
     elif block is not None and dist < 3.5 and abs(angle_to(p.x, p.z, p.yaw, mob.x, mob.z)) < 15:
-        a["attack"] = 1  # a block between us: dig through it
-        a["forward"] = 0
+        if BLOCKS[int(env.grid[block])].name in STATIONS:
+            ex.unstick = max(ex.unstick, 16)  # never break a workstation: step around it
+        else:
+            a["attack"] = 1  # a block between us: dig through it
+            a["forward"] = 0
 
 
 def _creeper_retreat(ex, a: dict, mob) -> bool:

@@ -98,8 +98,8 @@ def test_a_resumed_build_with_other_inputs_is_refused_or_rebuilt_with_overwrite(
     with pytest.raises(ValueError, match=r"build\.json: output was built from other recordings.*2 recordings added"):
         build_shards(config(other, out), progress=False)
     with pytest.raises(ValueError, match=r"build\.json: output was built with other settings: crop\.pre_event is 10"):
-        build_shards(BuildShardsConfig(**{**config(first, out).__dict__, "crop": CropConfig(pre_event=12, post_buffer=2)}),
-                     progress=False)
+        other_crop = CropConfig(pre_event=12, post_buffer=2)
+        build_shards(BuildShardsConfig(**{**config(first, out).__dict__, "crop": other_crop}), progress=False)
     edit_line(first / "v7/a.jsonl", 2, lambda t: t + " ")  # same name, other content
     with pytest.raises(ValueError, match="1 recordings changed size"):
         build_shards(config(first, out), progress=False)

@@ -39,7 +39,7 @@ class PaliGemma3BConfig(BackboneConfig):
     pretrained: str = "google/paligemma-3b-pt-224"   # local folder or hub id of the HF checkpoint
     load_weights: bool = True                        # False: random init with the real shapes (meta/shape checks)
     tokenizer: str = ""                              # HF tokenizer folder/id; "" = same as `pretrained`
-    local_files_only: bool = False                   # hub ids: never download, use the local HF cache (offline clusters)
+    local_files_only: bool = False                   # hub ids: never download, use the local HF cache (offline)
 
     # The released checkpoint's shapes (google/paligemma-3b-pt-224 config.json); checked on load.
     image_size: int = 224

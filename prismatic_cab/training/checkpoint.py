@@ -198,7 +198,8 @@ class CheckpointManager:
             free = shutil.disk_usage(self.root).free if self.root.exists() else 0
             last = self._last_size()
             took = f"the last checkpoint took {_mb(last)} MB" if last is not None else "no earlier checkpoint"
-            return f"checkpoint step {step} could not be written to {where}: no space left ({_mb(free)} MB free, {took})"
+            return (f"checkpoint step {step} could not be written to {where}: no space left ({_mb(free)} MB free, "
+                    f"{took})")
         return f"checkpoint step {step} could not be written to {where}: {errors[0][0]}"
 
     def _prune(self) -> None:

@@ -8,6 +8,7 @@ model:
     type: bpt
     K: 20
     how_on: false                  # actions never see a BPT identity
+  freeze_vision: true             # paper default; issue 11 picks frozen or trained by a dev E1 comparison
   num_frames: 4                    # F stacked frames (20 Hz, contiguous)
   chunk_len: 6                     # C=6 action steps per training example
   inference_chunk_len: 4           # policy runs every 4 steps and executes a 4-step chunk

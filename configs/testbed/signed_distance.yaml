@@ -8,6 +8,7 @@ model:
     type: signed-distance          # clip(t - t*, -D, D) regression
     horizon: 200
     score_radius: 20
+  freeze_vision: true             # paper default; issue 11 picks frozen or trained by a dev E1 comparison
   num_frames: 4                    # F stacked frames (20 Hz, contiguous)
   chunk_len: 6                     # C=6 action steps per training example
   inference_chunk_len: 4           # policy runs every 4 steps and executes a 4-step chunk

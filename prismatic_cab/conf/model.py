@@ -1,4 +1,9 @@
-"""The policy model config: backbone + completion head + action tokens + sequence shape."""
+"""The policy model config: backbone + completion head + action tokens + sequence shape.
+
+``freeze_vision`` is explicit because the testbed has no pretrained SigLIP: a random frozen tower
+is a fixed random feature map, so issue 11 compares frozen and trained towers (default: frozen, as
+the paper). The text embedding and tied text head stay frozen either way.
+"""
 
 from __future__ import annotations
 
@@ -34,9 +39,11 @@ class ModelConfig:
     inference_chunk_len: int = 4         # steps decoded per policy call at evaluation
     max_text_len: int = 48               # instruction tokens kept (incl. BOS and the newline)
     label_smoothing: float = 0.0         # on the BPT/button/mouse cross-entropies
+    freeze_vision: bool = True           # paper: the SigLIP tower is frozen; False trains (and exports) it too
 
     def __post_init__(self) -> None:
         for name in ("num_frames", "chunk_len", "inference_chunk_len", "max_text_len"):
             value = getattr(self, name)
             require(isinstance(value, int) and value >= 1, f"model.{name}", "an integer >= 1", value)
+        require(isinstance(self.freeze_vision, bool), "model.freeze_vision", "true or false", self.freeze_vision)
         require(0.0 <= self.label_smoothing < 1.0, "model.label_smoothing", "a float in [0, 1)", self.label_smoothing)

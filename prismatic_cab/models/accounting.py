@@ -52,9 +52,10 @@ def sequence_counts(policy: CaBPolicy) -> dict[str, int]:
 
 def flops_per_token(policy: CaBPolicy) -> float:
     """Training FLOPs per sequence token: 6N for trained decoder/projector weights (forward + both backward
-    matmuls), 2N for the frozen vision tower's forward, spread over the sequence's tokens (approximate)."""
+    matmuls), 2N for a frozen vision tower's forward (6N when ``model.freeze_vision`` is false), spread
+    over the sequence's tokens (approximate)."""
     groups = policy.module_groups()
     n = lambda name: sum(p.numel() for p in groups[name].parameters())  # noqa: E731
     trained = n("decoder_layers") + n("projector")
     vision = n("vision_tower")
-    return 6.0 * trained + 2.0 * vision
+    return 6.0 * trained + (2.0 if policy.cfg.freeze_vision else 6.0) * vision

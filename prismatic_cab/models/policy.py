@@ -5,9 +5,16 @@ C steps, with the F-frame + instruction prefix attending bidirectionally and the
 (see ``layout`` and ``attention``). How-ON feeds the (teacher-forced) BPT token to the actions;
 How-OFF and the baselines replace it by a placeholder, so only the head and the conditioning
 differ between CaB and its comparators.
+
+The vision tower is frozen (no autograd graph at all) unless ``model.freeze_vision`` is false; the
+policy applies that switch to the backbone it is given, so every build path (plain, sharded
+pretrained, export loader) gets the same trainable set, and export/checkpoints follow
+``requires_grad``.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import torch
 from torch import nn
@@ -42,6 +49,9 @@ class CaBPolicy(nn.Module):
             nn.init.normal_(head.weight, std=0.02)
         self._layouts: dict[int, SuffixLayout] = {}
         self._cache_arg = cache_kwarg(self.decoder)
+        if not cfg.freeze_vision:  # build_paligemma froze it (the paper's policy); this run trains it
+            for p in self.vision_tower.parameters():
+                p.requires_grad_(True)
 
     # --- backbone pieces -------------------------------------------------------------------------
     @property
@@ -77,7 +87,8 @@ class CaBPolicy(nn.Module):
         batch, num_frames = frames.shape[:2]
         dtype = self.projector.linear.weight.dtype
         pixels = frames.flatten(0, 1).permute(0, 3, 1, 2).to(dtype) / 127.5 - 1.0  # SigLIP: [-1, 1]
-        with torch.no_grad():  # frozen tower: keep no activations for backward
+        frozen = torch.no_grad() if self.cfg.freeze_vision else contextlib.nullcontext()
+        with frozen:  # a frozen tower keeps no activations for backward
             vision = self.vision_tower(pixel_values=pixels).last_hidden_state
         image = self.projector(vision).view(batch, -1, self.projector.linear.out_features)
         text = self.decoder.embed_tokens(text_ids).to(image.dtype)

@@ -1,6 +1,7 @@
 """FSDP2 (``fully_shard``) for the policy: vision tower one unit, each decoder block a unit, then the root.
 
-The frozen tower is sharded like the rest (it is large) but never gathers gradients. Mixed
+The frozen tower is sharded like the rest (it is large) but never gathers gradients; with
+``model.freeze_vision`` false the same unit reduce-scatters its gradients like any other. Mixed
 precision: bf16 parameters with fp32 gradient reduction on GPUs, plain fp32 on CPUs. HSDP comes
 from a 2-D mesh (replicate x shard). Activation checkpointing uses the HF decoder layers' own
 non-reentrant checkpointing; our forward passes ``use_cache=False``, so recomputation never

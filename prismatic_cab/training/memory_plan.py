@@ -29,17 +29,24 @@ def activation_bytes(policy, per_device_batch: int, bytes_per_value: int, checkp
     and the attention output (~4h + 2 kv*hd), the MLP's gate, up, activation and product (4I) and
     the residual/norm inputs (2h); attention probabilities are not kept (SDPA recomputes them).
     With checkpointing only each block's input (h) is kept, plus one block's full set while it is
-    recomputed. The frozen vision tower runs without autograd and keeps nothing.
+    recomputed. The frozen vision tower runs without autograd and keeps nothing; a trained one
+    (``model.freeze_vision`` false) keeps the same per-layer set (8h + 4I, no GQA) for every
+    image token of every frame, with no checkpointing (only the decoder is checkpointed).
     """
     text = policy.vlm.config.text_config
     h, inter, layers = text.hidden_size, text.intermediate_size, text.num_hidden_layers
     kv = text.num_key_value_heads * text.head_dim
-    tokens = per_device_batch * sequence_counts(policy)["total_tokens_max"]
+    counts = sequence_counts(policy)
+    tokens = per_device_batch * counts["total_tokens_max"]
     per_layer = 6 * h + 2 * kv + 4 * inter
     if checkpointing:
         values = tokens * (layers * h + per_layer)
     else:
         values = tokens * layers * per_layer
+    if not policy.cfg.freeze_vision:
+        vision = policy.vlm.config.vision_config
+        vision_tokens = per_device_batch * counts["image_tokens"]
+        values += vision_tokens * vision.num_hidden_layers * (8 * vision.hidden_size + 4 * vision.intermediate_size)
     return int(values * bytes_per_value)
 
 

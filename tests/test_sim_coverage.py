@@ -267,3 +267,17 @@ def test_renderer_sees_the_corners_of_the_arena_from_anywhere():
             env.player.x, env.player.z, env.player.yaw = x, z, float(yaw)
             frame = env.render_frame()
             assert frame.shape == (224, 224, 3)
+
+
+def test_use_on_the_step_that_breaks_the_block_is_harmless():
+    """attack + use together (random actions do this): the block the attack breaks is not used afterwards."""
+    env = make_env("mine:dirt", seed=0, render_size=SIZE)
+    cells = np.argwhere(env.grid == BLOCK_ID["dirt"])
+    i, j = (int(v) for v in cells[0])
+    env.player.x, env.player.z, env.player.yaw = i - 1.0, j + 0.5, 0.0
+    env.grid[i - 1, j] = env.grid[i - 2, j] = 0
+    for k in range(12):  # dirt breaks on the 6th attack step, k = 5, when use is pressed too
+        env.step(idle() | {"attack": 1, "use": k % 2})
+        if env.grid[i, j] == 0:
+            break
+    assert k == 5 and env.stats["mine_block"]["dirt"] == 1 and env.gui is None

@@ -141,7 +141,7 @@ class MinecraftLikeEnv(gym.Env):
                 self._mine(target_cell)
         else:
             self.mining = (None, 0)
-        if pressed["use"] and target_cell is not None:
+        if pressed["use"] and target_cell is not None and self.grid[target_cell]:  # not just broken by attack
             name = BLOCKS[int(self.grid[target_cell])].name
             if name == "crafting_table":
                 self.gui = G.GuiState("table")

@@ -7,8 +7,10 @@ behaviour exactly and that the switch does what it says (tiny model, one rank, a
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
+import pytest
 import torch
 from conftest import make_batch, tiny_config
 
@@ -20,7 +22,7 @@ from prismatic_cab.models import get_policy
 from prismatic_cab.models.accounting import parameter_counts
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.training.memory_plan import memory_plan
-from prismatic_cab.training.strategy import FSDPStrategy
+from prismatic_cab.training.strategy import FSDPStrategy, bpt_position_metrics
 from test_training import base_args
 
 
@@ -64,14 +66,21 @@ def test_trained_vision_tower_is_counted_by_the_memory_plan():
     assert b["optimizer_state"] > a["optimizer_state"] and b["activations"] > a["activations"]
 
 
-def test_trained_vision_tower_trains_under_fsdp_and_exports_bit_exact(demo_shards, tmp_path):
+@pytest.fixture(scope="module")
+def vision_run(demo_shards, tmp_path_factory):
+    """2 steps of cab_tiny (How-ON) with a trained vision tower, one FSDP rank."""
+    run_dir = tmp_path_factory.mktemp("vision_run") / "run"
+    return in_process(demo_shards, run_dir, max_steps=2, **{"model.freeze_vision": "false"}), run_dir
+
+
+def test_trained_vision_tower_trains_under_fsdp_and_exports_bit_exact(vision_run, tmp_path):
     init = get_policy(tiny_config("how-on", freeze_vision=False))
-    strategy = in_process(demo_shards, tmp_path / "run", max_steps=2, **{"model.freeze_vision": "false"})
+    strategy, run_dir = vision_run
     batch = strategy.loader.collate([strategy.loader.dataset[i] for i in (0, 3, 7)])
     with torch.no_grad():
         trained = strategy.policy(batch)
     out = tmp_path / "export"
-    manifest = export_checkpoint(tmp_path / "run" / "checkpoints" / "latest", out)
+    manifest = export_checkpoint(run_dir / "checkpoints" / "latest", out)
     assert "vision_tower" in manifest["trainable_modules"]
     assert any("vision_tower" in k for k in manifest["tensors"])
     rebuilt = load_exported_policy(out)
@@ -82,3 +91,31 @@ def test_trained_vision_tower_trains_under_fsdp_and_exports_bit_exact(demo_shard
         again = rebuilt(batch)
     for name in ("completion", "button_logits", "mouse_logits"):
         assert torch.equal(getattr(trained, name), getattr(again, name)), name
+
+
+# --- BPT loss and accuracy by chunk position -----------------------------------------------------
+def test_bpt_position_sums_average_to_the_overall_bpt_loss(policies):
+    policy = policies["how-on"]
+    batch = make_batch(policy.cfg, batch_size=3)
+    mask = batch.step_mask.clone()
+    mask[0, 4:] = False  # unequal counts per position
+    batch = replace(batch, step_mask=mask)
+    parts = policy.loss(policy(batch), batch)
+    metrics = bpt_position_metrics({k: float(v) for k, v in parts.extras.items()})
+    C = batch.chunk_len
+    assert set(metrics) == {f"bpt_{m}_pos{i}" for m in ("loss", "acc") for i in range(C)}
+    counts = [float(parts.extras[f"bpt_count_pos{i}"]) for i in range(C)]
+    assert counts == [3.0] * 4 + [2.0] * (C - 4)
+    overall = float(parts.sums["bpt"].detach() / parts.counts["bpt"])
+    weighted = sum(metrics[f"bpt_loss_pos{i}"] * counts[i] for i in range(C)) / sum(counts)
+    assert abs(weighted - overall) < 1e-6 * max(1.0, overall)
+    acc = sum(metrics[f"bpt_acc_pos{i}"] * counts[i] for i in range(C)) / sum(counts)
+    assert abs(acc - float(parts.extras["bpt_correct"]) / float(parts.counts["bpt"])) < 1e-9
+    assert not any(k.startswith("bpt_") for k in policies["binary"].loss(policies["binary"](batch), batch).extras)
+
+
+def test_metrics_jsonl_has_bpt_by_position(vision_run):
+    _, run_dir = vision_run
+    records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert records and all(f"bpt_loss_pos{i}" in r and f"bpt_acc_pos{i}" in r for r in records for i in range(6))
+    assert not any(k.startswith("bpt_sum_pos") for k in records[0])  # raw sums stay internal

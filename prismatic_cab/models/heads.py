@@ -28,13 +28,35 @@ from prismatic_cab.conf.completion import (
 Parts = dict[str, tuple[torch.Tensor, torch.Tensor]]  # name -> (sum over targets, number of targets)
 
 
-def masked_cross_entropy(logits: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor,
-                         label_smoothing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
-    """Sum and count of token cross-entropies over ``mask`` (logits upcast to fp32)."""
+def masked_token_losses(logits: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor,
+                        label_smoothing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-token cross-entropies times ``mask`` (logits upcast to fp32), and the mask as floats."""
     ce = F.cross_entropy(logits.float().flatten(0, -2), labels.flatten(), reduction="none",
                          label_smoothing=label_smoothing).view_as(labels)
     mask = mask.to(ce.dtype)
-    return (ce * mask).sum(), mask.sum()
+    return ce * mask, mask
+
+
+def masked_cross_entropy(logits: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor,
+                         label_smoothing: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sum and count of token cross-entropies over ``mask`` (logits upcast to fp32)."""
+    losses, mask = masked_token_losses(logits, labels, mask, label_smoothing)
+    return losses.sum(), mask.sum()
+
+
+def bpt_position_extras(losses: torch.Tensor, mask: torch.Tensor, correct: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Per chunk position i: ``bpt_sum_pos{i}``, ``bpt_count_pos{i}``, ``bpt_correct_pos{i}`` (device tensors).
+
+    Why: position 0 is read out at START from frames and instruction only, positions >= 1 (How-ON)
+    see the previous step's teacher-forced BPT token, so the overall BPT loss mixes reading the
+    boundary with copying the phase forward (issue 11). Sums and counts, not means, so they add
+    over micro-batches and ranks in the trainer's one sync all-reduce.
+    """
+    sums, counts, hits = losses.sum(0), mask.sum(0), (correct.to(mask.dtype) * mask).sum(0)
+    out = {}
+    for i in range(losses.shape[1]):
+        out[f"bpt_sum_pos{i}"], out[f"bpt_count_pos{i}"], out[f"bpt_correct_pos{i}"] = sums[i], counts[i], hits[i]
+    return out
 
 
 def _init_linear(layer: nn.Linear, std: float = 0.02) -> nn.Linear:
@@ -78,9 +100,11 @@ class BPTHead(CompletionHead):
 
     def loss(self, logits: torch.Tensor, bpt_ids: torch.Tensor, event_offset: torch.Tensor,
              step_mask: torch.Tensor) -> tuple[Parts, dict[str, torch.Tensor]]:
-        total, count = masked_cross_entropy(logits, bpt_ids, step_mask, self.label_smoothing)
-        correct = ((logits.argmax(-1) == bpt_ids) & step_mask).sum()
-        return {"bpt": (total, count)}, {"bpt_correct": correct.float()}
+        losses, mask = masked_token_losses(logits, bpt_ids, step_mask, self.label_smoothing)
+        hit = logits.argmax(-1) == bpt_ids
+        correct = (hit & step_mask).sum()
+        return ({"bpt": (losses.sum(), mask.sum())},
+                {"bpt_correct": correct.float(), **bpt_position_extras(losses.detach(), mask, hit)})
 
     def score(self, logits: torch.Tensor, kernel: str = "full") -> torch.Tensor:
         return self.vocab.score(logits.float().softmax(-1), kernel)

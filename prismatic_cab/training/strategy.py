@@ -5,7 +5,8 @@ losses divided by the *global* number of targets of the step (counted before any
 all-reduced asynchronously while the first forward runs), and FSDP2 sums gradients over ranks
 (divide factor 1, ``fsdp.py``) -- so 1 rank x batch 4 and 2 ranks x batch 1 x 2 accumulation
 steps take the same step. Gradients are reduced only on the last micro-batch. Metrics reach the
-host only on log/save/last steps (``step_sync.py``).
+host only on log/save/last steps (``step_sync.py``); the BPT loss and accuracy per chunk position
+travel as extras in the same all-reduce (no extra sync).
 """
 
 from __future__ import annotations
@@ -43,6 +44,19 @@ from prismatic_cab.training.step_sync import PhaseTimer, StepSync
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 log = get_overwatch("train")
+
+
+def bpt_position_metrics(extras: dict[str, float]) -> dict[str, float]:
+    """``bpt_loss_pos{i}`` / ``bpt_acc_pos{i}`` from the head's per-position sums (``heads.bpt_position_extras``);
+    empty for the scalar baselines."""
+    out = {}
+    i = 0
+    while f"bpt_count_pos{i}" in extras:
+        count = max(extras[f"bpt_count_pos{i}"], 1.0)
+        out[f"bpt_loss_pos{i}"] = extras[f"bpt_sum_pos{i}"] / count
+        out[f"bpt_acc_pos{i}"] = extras[f"bpt_correct_pos{i}"] / count
+        i += 1
+    return out
 
 
 def identity(cfg: TrainConfig) -> dict:
@@ -219,6 +233,7 @@ class TrainingStrategy(abc.ABC):
                   "step_time_s": elapsed / steps}
         if "bpt_correct" in totals.extras:
             record["bpt_accuracy"] = totals.extras["bpt_correct"] / max(counts["bpt"], 1.0)
+        record.update(bpt_position_metrics(totals.extras))
         if self.peak is not None:
             record["mfu"] = self.flops_per_token * totals.tokens / elapsed / (self.peak * ctx.world_size)
         timer.mark("metrics")

@@ -72,7 +72,10 @@ class Bank:
             missing = [k for k in ("recording", "task", "instruction", "t_star", "length") if k not in e]
             if missing:
                 raise BankError(f"{where}: missing field(s) {missing}")
-            get_task(e["task"])  # unknown task ids fail here, naming the registry
+            try:
+                get_task(e["task"])
+            except ValueError as err:  # unknown task ids: name the file and the field, and the registry
+                raise BankError(f"{where}: field 'task': {err}") from None
             length = e["length"]
             if not isinstance(length, int) or length < 1:
                 raise BankError(f"{where}: length must be an integer >= 1, got {length!r}")

@@ -118,8 +118,11 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             raise ValueError(f"{path}: episodes of {stale[0]!r} were run with other weights than {export} "
                              f"(sha256 {sha[:12]}...); use another --out to evaluate this export")
         method = policy.method_names((readout,))[0]
-        rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
-            if calib is not None and "cd" in switching else None
+        try:
+            rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
+                if calib is not None and "cd" in switching else None
+        except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
+            raise ValueError(err.args[0]) from None
         learnable = None
         if rule is not None and rule.kernel == "learnable":
             learnable = LearnableReadout.from_json(calib.entry(method).learnable, f"{calibration}: methods.{method}")

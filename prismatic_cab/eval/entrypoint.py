@@ -104,7 +104,10 @@ def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     chosen = [by_name[e] for e in cfg.episodes] or list(bank.episodes[:4])
     method = policy.method_names((cfg.readout,))[0]
     if cfg.calibration:
-        rule = CalibrationFile.load(cfg.calibration).rule_for(method, policy.head, policy.bpt_window, cfg.readout)
+        try:
+            rule = CalibrationFile.load(cfg.calibration).rule_for(method, policy.head, policy.bpt_window, cfg.readout)
+        except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
+            raise ValueError(err.args[0]) from None
     else:
         raise ValueError("audit: --calibration is needed (the frozen rule whose theta and L are drawn)")
     vocab = policy.policy.completion_head.vocab

@@ -70,7 +70,8 @@ class _Running:
         self.action: dict = {}
         self.scores: list[float] = []
         self.switch_steps: list[int] = []
-        self.switcher = Switcher(rule, len(spec.tasks)) if switching == "cd" else None
+        # a single task still gets a two-state switcher, so its first Complete(t) is recorded (its "done" signal)
+        self.switcher = Switcher(rule, max(2, len(spec.tasks))) if switching == "cd" else None
         n = len(spec.tasks)
         self.fs_steps = {env.max_steps * k // n for k in range(1, n)} if switching == "fs" else set()
 

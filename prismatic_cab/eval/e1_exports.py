@@ -56,7 +56,11 @@ def score_exports(exports: list[str], dev_bank: str | None, test_bank: str, out:
             method = policy.method_names((readout,))[0]
             learnable = None
             if readout == "learnable" and frozen is not None:
-                learnable = LearnableReadout.from_json(frozen.entry(method).learnable, f"calibration: {method}")
+                try:
+                    entry = frozen.entry(method)
+                except KeyError as err:  # one clear line, not a traceback
+                    raise ValueError(err.args[0]) from None
+                learnable = LearnableReadout.from_json(entry.learnable, f"{frozen.path}: methods.{method}.learnable")
             elif readout == "learnable":
                 learnable = fit_learnable([o.posteriors for o in dev_out], [o.episode.t_star for o in dev_out],
                                           seed=seed)

@@ -22,6 +22,7 @@ from prismatic_cab.models import get_policy
 from prismatic_cab.models.accounting import parameter_counts
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.training.memory_plan import memory_plan
+from prismatic_cab.training.scheduled_sampling import scheduled_uniforms
 from prismatic_cab.training.strategy import FSDPStrategy, bpt_position_metrics
 from test_training import base_args
 
@@ -119,3 +120,71 @@ def test_metrics_jsonl_has_bpt_by_position(vision_run):
     records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert records and all(f"bpt_loss_pos{i}" in r and f"bpt_acc_pos{i}" in r for r in records for i in range(6))
     assert not any(k.startswith("bpt_sum_pos") for k in records[0])  # raw sums stay internal
+
+
+# --- scheduled sampling --------------------------------------------------------------------------
+def _ss_policy(p: float):
+    cfg = tiny_config("how-on")
+    return get_policy(replace(cfg, completion=replace(cfg.completion, scheduled_sampling=p))).eval()
+
+
+def test_scheduled_sampling_off_feeds_the_labels_bit_identically():
+    policy = _ss_policy(0.0)
+    batch = make_batch(policy.cfg, batch_size=3)
+    u = scheduled_uniforms(7, 1, 3, batch.chunk_len, 0, 3)
+    assert policy.scheduled_bpt_inputs(batch, u) is batch.bpt_ids
+    with torch.no_grad():
+        a, b = policy(batch), policy(batch, bpt_inputs=policy.scheduled_bpt_inputs(batch, u))
+    assert torch.equal(a.button_logits, b.button_logits) and torch.equal(a.completion, b.completion)
+
+
+def test_scheduled_sampling_one_feeds_model_samples_not_labels():
+    policy = _ss_policy(1.0)
+    batch = make_batch(policy.cfg, batch_size=4)
+    u = scheduled_uniforms(7, 3, 4, batch.chunk_len, 0, 4)
+    inputs = policy.scheduled_bpt_inputs(batch, u)
+    with torch.no_grad():
+        probs = policy(batch).completion.float().softmax(-1)
+    expected = torch.searchsorted(probs.cumsum(-1), u[..., 1:].float(), right=True).squeeze(-1).clamp_max(19)
+    assert torch.equal(inputs, expected) and not torch.equal(inputs, batch.bpt_ids)
+    assert torch.equal(policy.scheduled_bpt_inputs(batch, u), inputs)  # same uniforms, same tokens
+    scrambled = replace(batch, bpt_ids=(batch.bpt_ids + 5) % 20)  # other labels, same fed tokens
+    with torch.no_grad():
+        a, b = policy(batch, bpt_inputs=inputs), policy(scrambled, bpt_inputs=inputs)
+    assert torch.equal(a.button_logits, b.button_logits)  # the labels no longer reach PHASE inputs
+    half = _ss_policy(0.5)
+    half.load_state_dict(policy.state_dict())
+    mixed = half.scheduled_bpt_inputs(batch, u)
+    assert torch.equal(mixed, torch.where(u[..., 0] < 0.5, expected, batch.bpt_ids))
+
+
+def test_scheduled_uniforms_are_a_function_of_seed_step_and_global_row():
+    whole = scheduled_uniforms(7, 5, 8, 6, 0, 8)
+    assert torch.equal(torch.cat([scheduled_uniforms(7, 5, 8, 6, s, 2) for s in range(0, 8, 2)]), whole)
+    assert not torch.equal(scheduled_uniforms(7, 6, 8, 6, 0, 8), whole)
+    assert not torch.equal(scheduled_uniforms(8, 5, 8, 6, 0, 8), whole)
+
+
+def test_scheduled_sampling_needs_how_on():
+    with pytest.raises(ValueError, match="model.completion.scheduled_sampling"):
+        parse_cli(TrainConfig, ["--model.completion.how_on", "false", "--model.completion.scheduled_sampling", "0.5"])
+
+
+def test_scheduled_sampling_trains_under_fsdp(demo_shards, tmp_path, monkeypatch):
+    from prismatic_cab.models.policy import CaBPolicy
+
+    fed = []
+    original = CaBPolicy.scheduled_bpt_inputs
+
+    def spy(self, batch, uniforms):
+        out = original(self, batch, uniforms)
+        fed.append(not torch.equal(out, batch.bpt_ids))
+        return out
+
+    monkeypatch.setattr(CaBPolicy, "scheduled_bpt_inputs", spy)
+    strategy = in_process(demo_shards, tmp_path / "run", max_steps=2, save_interval=0,
+                          **{"model.completion.scheduled_sampling": "1.0"})
+    records = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert len(records) == 2 and all(torch.isfinite(torch.tensor(r["loss"])) for r in records)
+    assert strategy.cfg.model.completion.scheduled_sampling == 1.0
+    assert len(fed) == 2 * 2 and any(fed)  # every micro-batch of both steps was fed samples

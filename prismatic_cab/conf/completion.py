@@ -45,9 +45,15 @@ class CompletionConfig(ChoiceRegistry):
 class BPTCompletionConfig(CompletionConfig):
     K: int = 20                          # BPT window radius in steps (|Y| = 2*floor((K-1)/2) + 2)
     how_on: bool = True                  # CaB-How: actions attend the same step's BPT token (False = How-OFF)
+    scheduled_sampling: float = 0.0      # How-ON training: P(PHASE_t gets a token sampled from p_t, not the label); 0 = off (paper)
 
     def __post_init__(self) -> None:
         require(isinstance(self.K, int) and self.K >= 2, "model.completion.K", "an integer >= 2", self.K)
+        p = self.scheduled_sampling
+        require(isinstance(p, (int, float)) and not isinstance(p, bool) and 0.0 <= p <= 1.0,
+                "model.completion.scheduled_sampling", "a probability in [0, 1]", p)
+        require(p == 0.0 or self.how_on, "model.completion.scheduled_sampling",
+                "0 with how_on false (How-OFF feeds no BPT token to sample)", p)
 
     @property
     def conditions_actions(self) -> bool:

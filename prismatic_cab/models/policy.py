@@ -99,12 +99,15 @@ class CaBPolicy(nn.Module):
         return torch.cat([image, text], dim=1), segments
 
     # --- training forward ------------------------------------------------------------------------
-    def forward(self, batch: PolicyBatch, prefix: tuple[torch.Tensor, torch.Tensor] | None = None) -> PolicyOutput:
+    def forward(self, batch: PolicyBatch, prefix: tuple[torch.Tensor, torch.Tensor] | None = None,
+                bpt_inputs: torch.Tensor | None = None) -> PolicyOutput:
         """Teacher-forced pass; ``prefix`` = a reused ``embed_prefix(batch...)`` result (evaluation re-reads
-        one prefix with successively drawn BPT tokens)."""
+        one prefix with successively drawn BPT tokens); ``bpt_inputs`` = the BPT tokens fed into PHASE_t
+        instead of the labels ``batch.bpt_ids`` (scheduled sampling; How-ON only reads them)."""
         layout = self.layout(batch.chunk_len)
         prefix, prefix_segments = prefix or self.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
-        suffix_ids = layout.token_ids(batch.bpt_ids, batch.button_ids, batch.mouse_ids)
+        phase = batch.bpt_ids if bpt_inputs is None else bpt_inputs
+        suffix_ids = layout.token_ids(phase, batch.button_ids, batch.mouse_ids)
         suffix = self.suffix_embed(layout.segments, suffix_ids).to(prefix.dtype)
         segments = torch.cat([prefix_segments, layout.segments.to(prefix.device).expand(prefix.shape[0], -1)], 1)
         mask = additive_mask(prefix_lm_allowed(segments), prefix.dtype)
@@ -118,6 +121,27 @@ class CaBPolicy(nn.Module):
             button_logits=self.button_head(read(Readout.BUTTON)),
             mouse_logits=self.mouse_head(read(Readout.MOUSE)),
         )
+
+    def scheduled_bpt_inputs(self, batch: PolicyBatch, uniforms: torch.Tensor) -> torch.Tensor:
+        """PHASE_t inputs under scheduled sampling: per step, with probability ``model.completion.scheduled_sampling``
+        a token drawn from the model's own posterior p_t (a first, no-grad teacher-forced pass), else the label.
+
+        ``uniforms`` (B, C, 2) in [0, 1) (``training.scheduled_sampling.scheduled_uniforms``): [..., 0] < p picks
+        the sample, [..., 1] draws it by inverse CDF, so the tokens do not depend on batching or devices.
+        """
+        p = self.cfg.completion.scheduled_sampling if self.is_bpt else 0.0
+        if p == 0.0:
+            return batch.bpt_ids
+        if not self.cfg.completion.conditions_actions:
+            raise ValueError("model.completion.scheduled_sampling: needs how_on true (How-OFF feeds no BPT token)")
+        if tuple(uniforms.shape) != (*batch.bpt_ids.shape, 2):
+            raise ValueError(f"scheduled sampling uniforms: expected {(*batch.bpt_ids.shape, 2)}, "
+                             f"got {tuple(uniforms.shape)}")
+        with torch.no_grad():
+            probs = self(batch).completion.float().softmax(-1)
+        u = uniforms.to(device=probs.device, dtype=probs.dtype)
+        sampled = (probs.cumsum(-1) <= u[..., 1:2]).sum(-1).clamp_max(probs.shape[-1] - 1)
+        return torch.where(u[..., 0] < p, sampled, batch.bpt_ids)
 
     def loss(self, output: PolicyOutput, batch: PolicyBatch) -> LossParts:
         """Summed next-token losses per part (completion + button + mouse) with their target counts."""

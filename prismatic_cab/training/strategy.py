@@ -38,6 +38,7 @@ from prismatic_cab.training.optim.materialize import get_optimizer
 from prismatic_cab.training.optim.schedule import WarmupCosine
 from prismatic_cab.training.resume import resume_changes
 from prismatic_cab.training.run_dir import hold_run_dir
+from prismatic_cab.training.scheduled_sampling import scheduled_uniforms
 from prismatic_cab.training.sharded_load import build_sharded_pretrained, loads_sharded
 from prismatic_cab.training.stateful import AttrStateful, FlatStateful
 from prismatic_cab.training.step_sync import PhaseTimer, StepSync
@@ -198,7 +199,8 @@ class TrainingStrategy(abc.ABC):
         step_parts = []
         for i, batch in enumerate(batches):
             with self.micro_step(policy, is_last=i == accumulation - 1):
-                parts = policy.loss(policy(batch), batch)
+                bpt_inputs = self.phase_inputs(step, i, batch)
+                parts = policy.loss(policy(batch, bpt_inputs=bpt_inputs), batch)
                 if pending is not None:
                     pending.wait()
                     pending = None
@@ -238,6 +240,17 @@ class TrainingStrategy(abc.ABC):
             record["mfu"] = self.flops_per_token * totals.tokens / elapsed / (self.peak * ctx.world_size)
         timer.mark("metrics")
         return record
+
+    def phase_inputs(self, step: int, micro: int, batch):
+        """The BPT tokens fed into PHASE_t: the labels, or (``model.completion.scheduled_sampling`` > 0) a mix with
+        the model's own samples drawn from uniforms of (seed, step, row of the global batch)."""
+        completion = self.cfg.model.completion
+        if completion.head_id != "bpt" or completion.scheduled_sampling == 0.0:
+            return None  # forward feeds the labels: bit-identical to training without the option
+        start = (micro * self.ctx.world_size + self.ctx.rank) * self.cfg.per_device_batch_size
+        uniforms = scheduled_uniforms(self.cfg.seed, step, self.cfg.global_batch_size, batch.chunk_len, start,
+                                      batch.batch_size)
+        return self.policy.scheduled_bpt_inputs(batch, uniforms)
 
     def sequence_tokens(self, batch) -> int:
         """Real (non-padding) tokens of a batch: frames' vision tokens + instruction + suffix."""

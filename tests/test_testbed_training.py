@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 from conftest import make_batch, tiny_config
@@ -188,3 +189,41 @@ def test_scheduled_sampling_trains_under_fsdp(demo_shards, tmp_path, monkeypatch
     assert len(records) == 2 and all(torch.isfinite(torch.tensor(r["loss"])) for r in records)
     assert strategy.cfg.model.completion.scheduled_sampling == 1.0
     assert len(fed) == 2 * 2 and any(fed)  # every micro-batch of both steps was fed samples
+
+
+# --- data.t_star_jitter --------------------------------------------------------------------------
+def _dataset(shards, jitter: int, seed: int = 7):
+    from prismatic_cab.data.dataset import CropDataset
+    from prismatic_cab.models.text import ByteTokenizer
+
+    return CropDataset(shards, "train", ByteTokenizer(), 4, 6, 20, 48, 224, seed=seed, t_star_jitter=jitter)
+
+
+def test_t_star_jitter_shifts_every_label_consistently_and_deterministically(demo_shards):
+    from prismatic_cab.completion.bpt import BPTVocab
+
+    clean, off, jit = _dataset(demo_shards, 0), _dataset(demo_shards, 0), _dataset(demo_shards, 3)
+    vocab, shifts = BPTVocab(20), []
+    for i in range(0, len(clean), 7):
+        a, b, c = clean[i], off[i], jit[i]
+        for key in a:  # a = 0 is today's dataset exactly
+            assert np.array_equal(a[key], b[key]), key
+        for key in ("frames", "text_ids", "button_ids", "mouse_ids", "step_mask"):
+            assert np.array_equal(a[key], c[key]), key  # only the labels move
+        shift = a["event_offset"] - c["event_offset"]  # = jittered t* - clean t*, the same at every step
+        assert len(set(shift.tolist())) == 1 and abs(int(shift[0])) <= 3
+        assert np.array_equal(c["bpt_ids"], vocab.labels(c["event_offset"]))
+        meta = jit.segments[int(jit.examples[i][0])]["meta"]
+        assert meta["start"] <= meta["t_star"] + int(shift[0]) < meta["stop"]
+        shifts.append(int(shift[0]))
+        assert np.array_equal(_dataset(demo_shards, 3)[i]["event_offset"], c["event_offset"])  # (seed, i) only
+    assert len(set(shifts)) > 1
+    other_seed = [int(_dataset(demo_shards, 3, seed=8).label_t_star(i, jit.segments[int(jit.examples[i][0])]["meta"]))
+                  for i in range(0, len(clean), 7)]
+    assert other_seed != [int(jit.segments[int(jit.examples[i][0])]["meta"]["t_star"]) + s
+                          for i, s in zip(range(0, len(clean), 7), shifts)]
+
+
+def test_t_star_jitter_is_validated():
+    with pytest.raises(ValueError, match="data.t_star_jitter"):
+        parse_cli(TrainConfig, ["--data.t_star_jitter", "-1"])

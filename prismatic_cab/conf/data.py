@@ -58,7 +58,10 @@ class DataConfig:
     drop_null_actions: bool = True       # skip decision steps whose action is null (VPT); times never shift
     num_workers: int = 2                 # DataLoader worker processes per rank
     prefetch_factor: int = 2
+    t_star_jitter: int = 0               # a: train on t* + eps, eps ~ Unif{-a..a} per example (ablation iii); 0 = off
 
     def __post_init__(self) -> None:
         require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)
+        require(isinstance(self.t_star_jitter, int) and not isinstance(self.t_star_jitter, bool)
+                and self.t_star_jitter >= 0, "data.t_star_jitter", "an integer >= 0", self.t_star_jitter)
         require(self.num_workers >= 0, "data.num_workers", "an integer >= 0", self.num_workers)

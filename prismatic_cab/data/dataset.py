@@ -3,7 +3,11 @@
 An example is the F frames ending at t (earlier frames padded with the segment's first frame),
 one instruction paraphrase (chosen from (seed, segment, t)), and the C-step chunk targets
 t..t+C-1: button/mouse ids, BPT labels, the signed distance d = t - t* for the baselines, and a
-step mask for steps past the segment. Reads use the shard indexes' byte ranges (two seeks, no
+step mask for steps past the segment. With ``t_star_jitter`` a > 0 (the paper's timestamp-jitter
+ablation) every label of example i (BPT ids and the baselines' d) uses t* + eps, eps ~ Unif{-a..a}
+drawn from (seed, i) alone, so the global batch stays a pure function of (seed, step) and resume
+is exact. The crop was cut at build time around the clean t*, so the jittered t* is clipped to the
+stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. Reads use the shard indexes' byte ranges (two seeks, no
 tar scan), from a local folder or an fsspec URL (``data/shards/storage.py``); a corrupt sample
 raises ``ShardError`` naming the shard and the key.
 """
@@ -24,6 +28,9 @@ from prismatic_cab.data.tasks import get_task
 from prismatic_cab.models.text import TextTokenizer
 
 
+_JITTER_STREAM = 0x7157  # keeps the jitter draws apart from any other (seed, index)-keyed draw
+
+
 class ShardError(RuntimeError):
     pass
 
@@ -38,7 +45,10 @@ def load_manifest(root: str | Path) -> dict:
 class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
-                 drop_null_actions: bool = True) -> None:
+                 drop_null_actions: bool = True, t_star_jitter: int = 0) -> None:
+        if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
+            raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
+        self.t_star_jitter = t_star_jitter
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
         if manifest["build"]["frame_size"] != frame_size:
@@ -95,6 +105,16 @@ class CropDataset(torch.utils.data.Dataset):
             table = self._tables[s] = load_npy(self._read(seg, "actions.npy"))
         return table
 
+    def label_t_star(self, index: int, meta: dict) -> int:
+        """The t* example ``index``'s labels use: the stored one, or jittered from (seed, index) and clipped
+        to the stored segment."""
+        t_star = int(meta["t_star"])
+        a = self.t_star_jitter
+        if a == 0:
+            return t_star
+        eps = int(np.random.default_rng([self.seed, int(index), _JITTER_STREAM]).integers(-a, a + 1))
+        return min(max(t_star + eps, int(meta["start"])), int(meta["stop"]) - 1)
+
     def __getitem__(self, index: int) -> dict:
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
@@ -112,7 +132,7 @@ class CropDataset(torch.utils.data.Dataset):
         steps = t + np.arange(self.chunk_len)
         valid = steps < meta["stop"]
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
-        offsets_d = steps - meta["t_star"]
+        offsets_d = steps - self.label_t_star(index, meta)
         task = get_task(meta["task"])
         choice = zlib.crc32(f"{self.seed}/{s}/{t}".encode()) % len(task.instructions)
         return {

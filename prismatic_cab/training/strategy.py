@@ -112,7 +112,7 @@ class TrainingStrategy(abc.ABC):
         dataset = CropDataset(cfg.shard_root, cfg.data.split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
                               dataset_bpt_window(cfg), cfg.model.max_text_len,
                               cfg.model.backbone.image_size, seed=cfg.seed,
-                              drop_null_actions=cfg.data.drop_null_actions)
+                              drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=cfg.data.t_star_jitter)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.checkpoints = CheckpointManager(self.run_dir, ctx.rank, cfg.keep_last)

@@ -27,9 +27,9 @@ def test_no_event_means_far_before():
 
 
 def test_regression_scores_peak_at_the_boundary():
-    sd = SignedDistanceHead(SignedDistanceCompletionConfig(horizon=200, K=20), hidden_size=8)
+    sd = SignedDistanceHead(SignedDistanceCompletionConfig(horizon=200, score_radius=20), hidden_size=8)
     pred = torch.tensor([0.0, 10 / 200, -10 / 200, 30 / 200])
     torch.testing.assert_close(sd.score(pred), torch.tensor([20.0, 10.0, 10.0, 0.0]))
-    prog = ProgressHead(ProgressCompletionConfig(horizon=200, K=20), hidden_size=8)
+    prog = ProgressHead(ProgressCompletionConfig(horizon=200, score_radius=20), hidden_size=8)
     scores = prog.score(torch.tensor([-0.1, 0.0, 5 / 200, 1.0]))
     torch.testing.assert_close(scores, torch.tensor([20.0, 20.0, 15.0, 0.0]))

@@ -55,6 +55,8 @@ def instruction_of(task: str) -> str:
 class TestbedEnv:
     """``EvalEnv`` over the embedded Minecraft-like testbed (``prismatic_cab.sim``)."""
 
+    __test__ = False  # not a pytest test class, whatever its name
+
     def __init__(self, tasks: tuple[str, ...], max_steps: int | None = None) -> None:
         self.tasks = tuple(tasks)
         self.max_steps = max_steps or horizon_for(self.tasks)

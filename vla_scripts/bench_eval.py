@@ -62,8 +62,10 @@ def bench_bootstrap(replicates: int, episodes: int) -> dict:
     tasks = np.array([f"{g}:t{i}" for g in ("craft", "combat", "mine", "smelt") for i in range(8)])
     task_of = tasks[np.arange(episodes) % len(tasks)]
     has_event = rng.random(episodes) < 0.7
-    indicators = {f"m{m}": E1Indicators(has_event, rng.random(episodes) < 0.6, has_event & (rng.random(episodes) < 0.7),
-                                        task_of) for m in range(6)}
+    indicators = {}
+    for m in range(6):
+        hit = has_event & (rng.random(episodes) < 0.7)
+        indicators[f"m{m}"] = E1Indicators(has_event, hit | (rng.random(episodes) < 0.4), hit, task_of)
     start = time.perf_counter()
     bootstrap_e1(indicators, n_boot=replicates, seed=0, reference="m0")
     seconds = time.perf_counter() - start

@@ -48,6 +48,7 @@ class BenchTrainConfig:
     runs: int = 3                        # interleaved full/bare runs; medians are reported
     per_device_batch_size: int = 4
     log_interval: int = 10               # the full loop's host syncs (metrics) happen every this many steps
+    num_workers: int = 1                 # the full loop's loader worker processes (0 = load in the training process)
     size: str = "tiny"                   # tiny | small (see SIZES)
     model_config: str = str(HERE.parent / "configs" / "cab_tiny.yaml")
 
@@ -87,7 +88,8 @@ def main(argv: Sequence[str]) -> dict:
                                       "--global_batch_size", str(args.per_device_batch_size),
                                       "--per_device_batch_size", str(args.per_device_batch_size),
                                       "--log_interval", str(args.log_interval),
-                                      "--save_interval", "0", "--data.num_workers", "1", "--optimizer.lr", "1e-4"])
+                                      "--save_interval", "0", "--data.num_workers", str(args.num_workers),
+                                      "--optimizer.lr", "1e-4"])
         ctx = init_distributed(cfg.device, cfg.backend)
         try:
             strategy = FSDPStrategy(cfg, ctx)
@@ -118,7 +120,8 @@ def main(argv: Sequence[str]) -> dict:
               "fixed_cost_ms_per_step": round(step_ms["full"] - step_ms["bare"], 2),
               "full_loop_breakdown_ms_per_step_median": breakdown, "steps": args.steps, "runs": args.runs,
               "log_interval": args.log_interval, "per_device_batch_size": args.per_device_batch_size,
-              "device": "cuda" if torch.cuda.is_available() else "cpu", "threads": torch.get_num_threads()}
+              "device": "cuda" if torch.cuda.is_available() else "cpu", "threads": torch.get_num_threads(),
+              "num_workers": args.num_workers}
     print(f"{args.size}: full {full_med:.1f} vs bare {bare_med:.1f} samples/s (medians of {args.runs} interleaved "
           f"runs), full/bare = {full_med / bare_med:.3f}; full loop ms/step: {breakdown}")
     print(json.dumps(result))

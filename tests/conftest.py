@@ -38,6 +38,15 @@ def make_batch(cfg: ModelConfig, batch_size: int = 2, seed: int = 0, t_star: int
 
 
 @pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny models on 2 shared cores: one intra-op thread is several times faster than two under load."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
 def policies():
     """One tiny policy per completion variant, built once per test module."""
     torch.manual_seed(0)

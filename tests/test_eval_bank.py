@@ -9,7 +9,6 @@ import shutil
 import warnings
 
 import pytest
-import torch
 from conftest import tiny_config
 from eval_fixtures import make_export
 
@@ -25,12 +24,7 @@ TASKS = ["craft:oak_planks", "mine:dirt"]  # the 0.3-noise expert gets events (a
 EXPERT = ["expert:0.3"]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # --------------------------------------------------------------------------------------------- 5

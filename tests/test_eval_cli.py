@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from conftest import tiny_config
 from eval_fixtures import make_export
 
@@ -35,12 +34,7 @@ E2_KEYS = {"single_sr", "composite_sr", "sr2_given_1", "premature", "overrun", "
 EPISODE_KEYS = {"export", "switching", "tasks", "seed", "first_success", "switch_step", "success"}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

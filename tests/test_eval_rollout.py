@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import pytest
-import torch
 from conftest import tiny_config
 from eval_fixtures import make_export
 
@@ -24,12 +23,7 @@ SINGLE = ("mine:dirt",)
 C0, C1, S = instruction_of(COMPOSITE[0]), instruction_of(COMPOSITE[1]), instruction_of(SINGLE[0])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

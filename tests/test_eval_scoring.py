@@ -28,13 +28,7 @@ from prismatic_cab.models.batch import PolicyBatch
 TASKS = ("mine:oak_log", "craft:crafting_table", "combat:cow")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    """2 shared cores: one torch thread is several times faster than two under load."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from test_hardening_training import NaNLossAtStep2  # one poisoned-loss strategy for both suites
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
@@ -31,20 +32,6 @@ def run(shards, run_dir, strategy=FSDPStrategy, **overrides):
 
 def rows(run_dir):
     return [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines()]
-
-
-class NaNLossAtStep2(FSDPStrategy):
-    def setup(self):
-        super().setup()
-        loss = self.policy.loss
-
-        def poisoned(out, batch):
-            parts = loss(out, batch)
-            if self.step + 1 == 2:
-                parts.sums["mouse"] = parts.sums["mouse"] * float("nan")
-            return parts
-
-        self.policy.loss = poisoned
 
 
 def test_sync_steps_only_report_the_same_metrics(demo_shards, tmp_path):

@@ -14,30 +14,17 @@ import numpy as np
 import pytest
 import torch
 from conftest import make_batch, tiny_config
+from test_training import in_process
 
 from prismatic_cab.conf import parse_cli
 from prismatic_cab.conf.training import AdamWConfig, TrainConfig
-from prismatic_cab.export.loader import load_exported_policy
 from prismatic_cab.export.exporter import export_checkpoint
+from prismatic_cab.export.loader import load_exported_policy
 from prismatic_cab.models import get_policy
 from prismatic_cab.models.accounting import parameter_counts
-from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.training.memory_plan import memory_plan
 from prismatic_cab.training.scheduled_sampling import scheduled_uniforms
-from prismatic_cab.training.strategy import FSDPStrategy, bpt_position_metrics
-from test_training import base_args
-
-
-def in_process(shards, run_dir, **overrides):
-    """One FSDP rank in this process; returns the strategy after training."""
-    cfg = parse_cli(TrainConfig, base_args(shards, run_dir, **overrides))
-    ctx = init_distributed(cfg.device, cfg.backend, cfg.replicate_degree)
-    try:
-        strategy = FSDPStrategy(cfg, ctx)
-        strategy.train()
-        return strategy
-    finally:
-        ctx.teardown()
+from prismatic_cab.training.strategy import bpt_position_metrics
 
 
 # --- model.freeze_vision -------------------------------------------------------------------------

@@ -108,7 +108,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     path = out / EPISODES_FILE
     finished = read_finished(path)
     done = {r["key"] for r in finished}
-    stats = {}
+    stats, requested = {}, set()
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
         sha = policy.weights_sha256
@@ -128,6 +128,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             learnable = LearnableReadout.from_json(calib.entry(method).learnable, f"{calibration}: methods.{method}")
         for mode in switching:
             specs = plan_episodes(policy.name, mode, task_sets, episodes_per_task, seed)
+            requested |= {s.key for s in specs}
             todo = [s for s in specs if s.key not in done]
             video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
 
@@ -155,4 +156,5 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
                                     stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
                                     learnable=learnable, on_done=on_done, progress=progress)
             stats[f"{policy.name}|{mode}"] = speed
-    return finished, stats
+    # the folder may also hold episodes of other exports, modes or task sets from earlier runs: report only this one's
+    return [r for r in finished if r["key"] in requested], stats

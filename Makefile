@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint clean
+.PHONY: setup demo study test lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,6 +17,10 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	$(PY) vla_scripts/run_demo.py --out runs/demo
+
+# the testbed study of issue 11, full preset (sized for <= 90 minutes on 2 cores; resumes from its done markers)
+study: $(STAMP)
+	$(PY) vla_scripts/run_study.py --preset full --out runs/study
 
 test: $(STAMP)
 	$(PY) -m pytest -q

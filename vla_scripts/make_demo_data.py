@@ -1,9 +1,10 @@
 """Write demo recordings in the VPT contractor format plus ``ground_truth.json``.
 
     python vla_scripts/make_demo_data.py --out runs/demo/recordings --episodes_per_task 8 --seed 0 \
-        [--tasks '[mine:oak_log, combat:cow]'] [--workers 2]
+        [--tasks '[mine:oak_log, combat:cow]'] [--workers 2] [--noise 0.1]
 
 Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorded as VPT data.
+``--noise eps`` adds the experts' behaviour noise (recoveries, hesitations; 0 = the noiseless expert).
 """
 
 from __future__ import annotations
@@ -26,18 +27,21 @@ class DemoDataConfig:
     seed: int = 0
     tasks: list[str] = field(default_factory=list)  # task ids; empty = the demo's default four
     workers: int = 1
+    noise: float = 0.0                   # expert behaviour-noise level in [0, 1]; 0 = noiseless (as before)
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
+        require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
 
 
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(DemoDataConfig, argv)
     truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
-                                 progress=sys.stderr.isatty())
-    summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"])}
+                                 progress=sys.stderr.isatty(), noise=cfg.noise)
+    summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"]),
+               "noise": cfg.noise, "successes": sum(bool(e["success"]) for e in truth["episodes"])}
     print(json.dumps(summary))
     return summary
 

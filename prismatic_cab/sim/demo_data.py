@@ -1,4 +1,9 @@
-"""Demo recordings from the testbed: expert episodes per task, written in parallel, plus ground truth."""
+"""Demo recordings from the testbed: expert episodes per task, written in parallel, plus ground truth.
+
+``noise`` (default 0: exactly the noiseless expert of ``record_episode``) is the experts' behaviour-noise
+level (``prismatic_cab.sim.experts.noise``): random actions and wandering spells, i.e. recoveries and
+hesitations, so training data is not only perfect demonstrations (issue 11). Seeds stay in the train range.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from prismatic_cab.sim.recorder import record_episode
+from prismatic_cab.sim.env import make_env
+from prismatic_cab.sim.experts import make_expert
+from prismatic_cab.sim.recorder import EpisodeRecorder, record_episode
 from prismatic_cab.sim.seeds import check_seed
 from prismatic_cab.sim.tasks import TASKS
 from prismatic_cab.util.io import atomic_write_json
@@ -15,13 +22,36 @@ from prismatic_cab.util.io import atomic_write_json
 DEFAULT_DEMO_TASKS = ("mine:oak_log", "combat:cow", "craft:crafting_table", "smelt:iron_ingot")
 
 
+def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, noise: float,
+                         max_steps: int = 600) -> dict:
+    """``record_episode`` with a noised expert (``make_expert(env, seed=seed, noise=noise)``)."""
+    env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
+    expert = make_expert(env, seed=seed + 7919, noise=noise)   # the noiseless expert's default seed
+    recorder = EpisodeRecorder(env, out_dir, name)
+    try:
+        for _ in range(max_steps):
+            _, _, terminated, truncated, _ = recorder.step(expert())
+            if expert.done or terminated or truncated:
+                break
+    except BaseException:
+        recorder.abort()
+        raise
+    recorder.close()
+    return {"recording": name, "task": task, "success": env.success_t[0] is not None, "t_star": env.success_t[0],
+            "events": recorder.events(), "steps": recorder.writer.num_lines}
+
+
 def _job(args) -> dict:
-    out, task, seed, name = args
-    return record_episode(task, seed, out, name)
+    out, task, seed, name, noise = args
+    if noise == 0:
+        return record_episode(task, seed, out, name)
+    return record_noisy_episode(task, seed, out, name, noise)
 
 
 def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_task: int, seed: int,
-                         workers: int = 1, progress: bool = False) -> dict:
+                         workers: int = 1, progress: bool = False, noise: float = 0.0) -> dict:
+    if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= float(noise) <= 1.0:
+        raise ValueError(f"noise: expected a behaviour-noise level in [0, 1], got {noise!r}")
     tasks = list(tasks or DEFAULT_DEMO_TASKS)
     unknown = [t for t in tasks if t not in TASKS]
     if unknown:
@@ -31,7 +61,7 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
         for k in range(episodes_per_task):
             episode_seed = check_seed(seed * 100_003 + k * 7 + sum(map(ord, task)), "train")
             group, target = task.split(":")
-            jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}-s{seed}-{k:04d}"))
+            jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}-s{seed}-{k:04d}", float(noise)))
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))
@@ -40,6 +70,6 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     truth = {"events": [e for r in results for e in r["events"]],
              "episodes": [{"recording": r["recording"], "task": r["task"], "success": r["success"],
                            "t_star": r["t_star"], "steps": r["steps"]} for r in results],
-             "source": "testbed"}
+             "source": "testbed", "noise": float(noise)}
     atomic_write_json(Path(out) / "ground_truth.json", truth)
     return truth

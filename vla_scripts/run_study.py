@@ -1,0 +1,74 @@
+"""The paper's study end to end on the embedded testbed (issue 11): one command, resumable, reported.
+
+    python vla_scripts/run_study.py --preset smoke --out runs/study_smoke     # <= 3 minutes, CI
+    python vla_scripts/run_study.py --preset full  --out runs/study           # <= 90 minutes (make study)
+
+Stages (``prismatic_cab.study.pipeline``): data (noised-expert VPT recordings -> shards), train (the six
+``configs/testbed`` methods), exports, banks (dev/test), e1 (+ readout ablation), e1_controls, e2 (When x
+How), audit, report. Each writes ``DIR/<stage>/.done`` and is skipped on rerun, so a stopped study
+continues where it stopped. Sizes are the preset's (``prismatic_cab.study.presets``), written resolved to
+``DIR/study_config.json``. Thin on purpose: the logic lives in ``prismatic_cab.study``. Last line: JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from prismatic_cab.study import pipeline
+from prismatic_cab.study.presets import PRESETS, get_preset
+from prismatic_cab.study.report import write_report
+
+
+def git_commit() -> str:
+    proc = subprocess.run(["git", "rev-parse", "HEAD"], cwd=pipeline.ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        return "unknown (not a git checkout)"
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=pipeline.ROOT,
+                           capture_output=True, text=True).stdout.strip()
+    return proc.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+
+
+def main(argv: list[str]) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", required=True, choices=sorted(PRESETS), help="study sizes")
+    parser.add_argument("--out", required=True, help="study folder (stages resume from its done markers)")
+    args = parser.parse_args(argv)
+    preset, out = get_preset(args.preset), Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    command = " ".join([Path(sys.executable).name, "vla_scripts/run_study.py", *argv])
+    commit = git_commit()
+    config = {"preset": preset.to_json(), "out": str(out), "command": command, "git_commit": commit,
+              "python": sys.executable, "methods": list(pipeline.METHODS),
+              "e1_readouts": list(pipeline.E1_READOUTS),
+              "bank_behaviour": pipeline.behaviours(out, preset),
+              "stages": [*(s for s, _ in pipeline.STAGES), "report"]}
+    config_path = out / "study_config.json"
+    if config_path.exists():
+        old = json.loads(config_path.read_text())
+        if old["preset"] != json.loads(json.dumps(config["preset"])):   # tuples read back as lists
+            raise SystemExit(f"out: {out} holds a study with other preset settings ({old['preset']['name']}); "
+                             "use another --out")
+    config_path.write_text(json.dumps(config, indent=1))
+    start = time.perf_counter()
+    stages = {}
+    try:
+        for group in pipeline.STAGE_GROUPS:
+            stages.update(pipeline.run_group(out, preset, group))
+        report = pipeline.run_stage(out, "report", lambda: ([], write_report(out, command, commit, stages)))
+    except pipeline.StageError as err:
+        raise SystemExit(str(err)) from None
+    summary = {"out": str(out), "preset": preset.name, "seconds": round(time.perf_counter() - start, 2),
+               "stage_seconds": {k: s["seconds"] for k, s in stages.items()},
+               "skipped": [k for k, s in {**stages, "report": report}.items() if s["skipped"]],
+               "report": str(out / "report.md"), "claims": report["summary"]["claims"]}
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -21,9 +21,10 @@ from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.data.preprocess import FramePreprocessing, jpeg_roundtrip
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.data.vpt import decode_frames, jsonl_to_actions, read_jsonl
+from prismatic_cab.eval.metrics import task_group
 
 BANK_FILE = "bank.json"
-EPISODE_FIELDS = ("recording", "task", "instruction", "seed", "behaviour", "t_star", "length")
+EPISODE_FIELDS = ("recording", "task", "instruction", "seed", "behaviour", "t_star", "length")  # bank.json, per episode
 
 
 class BankError(ValueError):
@@ -42,10 +43,7 @@ class BankEpisode:
 
     @property
     def group(self) -> str:
-        return self.task.split(":", 1)[0]
-
-    def to_json(self) -> dict:
-        return {k: getattr(self, k) for k in EPISODE_FIELDS}
+        return task_group(self.task)
 
 
 @dataclass(frozen=True)

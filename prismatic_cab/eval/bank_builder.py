@@ -83,10 +83,10 @@ def _episode_record(job: dict, first_success: list, length: int) -> dict:
 
 
 def _expert_job(args) -> dict:
-    out, job = args
+    out, job, horizon = args
     from prismatic_cab.sim.experts import make_expert
 
-    env = TestbedEnv((job["task"],), max_steps=job["horizon"] or None)
+    env = TestbedEnv((job["task"],), max_steps=horizon)
     env.record_to(out, job["recording"])
     env.reset(job["seed"])
     expert = make_expert(env.env, seed=job["seed"], noise=float(job["behaviour"].split(":", 1)[1]))
@@ -97,7 +97,7 @@ def _expert_job(args) -> dict:
         env.close(keep=False)
         raise
     env.close()
-    record = _episode_record({k: v for k, v in job.items() if k != "horizon"}, env.first_success, env.max_steps)
+    record = _episode_record(job, env.first_success, env.max_steps)
     atomic_write_json(_sidecar(Path(out), job["recording"]), record)
     return record
 
@@ -148,7 +148,7 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(settings_path, settings)
     todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
-    experts = [(str(out), {**j, "horizon": horizon}) for j in todo if j["behaviour"].startswith("expert:")]
+    experts = [(str(out), j, horizon) for j in todo if j["behaviour"].startswith("expert:")]
     if experts:
         if workers > 1:
             with mp.get_context("spawn").Pool(workers) as pool:
@@ -181,6 +181,7 @@ def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
     construction (they are fixed trajectories); its first success is the first line whose stat
     exceeds its value on the first line, as the shard builder finds events.
     """
+    from prismatic_cab.data.events import CounterTrack
     from prismatic_cab.data.shards.scan import find_recordings
     from prismatic_cab.data.vpt import read_jsonl
     from prismatic_cab.data.vpt.jsonl import stat_series
@@ -188,16 +189,14 @@ def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
     if len(tasks) != 1:
         raise ValueError(f"tasks: index_recordings takes exactly one task (a recording is one bank episode), "
                          f"got {list(tasks)}; index one folder per task")
-    root = Path(root)
+    root, [task] = Path(root), tasks
     episodes = []
     for recording in find_recordings(root):
         lines = read_jsonl(root / f"{recording}.jsonl")
-        for task in tasks:
-            series = stat_series(lines, get_task(task).stat_key, root / f"{recording}.jsonl")
-            above = np.nonzero(series > series[0])[0]
-            episodes.append({"recording": recording, "task": task, "instruction": instruction_of(task),
-                             "seed": None, "behaviour": "recording",
-                             "t_star": int(above[0]) if len(above) else None, "length": len(lines)})
+        series = stat_series(lines, get_task(task).stat_key, root / f"{recording}.jsonl")
+        t_star = CounterTrack.from_series(series).first_above(int(series[0]))  # the shard builder's event rule
+        episodes.append({"recording": recording, "task": task, "instruction": instruction_of(task),
+                         "seed": None, "behaviour": "recording", "t_star": t_star, "length": len(lines)})
     atomic_write_json(root / BANK_FILE, {"split": split, "episodes": episodes})
     return {"out": str(root), "episodes": len(episodes)}
 

@@ -13,7 +13,6 @@ recomputed from ``episodes.jsonl`` at the end.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from prismatic_cab.eval.learnable_readout import LearnableReadout
 from prismatic_cab.eval.policy import EvalPolicy
 from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
 from prismatic_cab.sim.seeds import episode_seed
+from prismatic_cab.util.io import append_text
 
 EPISODES_FILE = "episodes.jsonl"
 ENVIRONMENTS = ("testbed", "minestudio")
@@ -75,13 +75,6 @@ def read_finished(path: Path) -> list[dict]:
         with open(path, "r+b") as f:
             f.truncate(good)
     return records
-
-
-def _append(path: Path, record: dict) -> None:
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(json.dumps(record) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, switching: list[str],
@@ -149,7 +142,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
                           "tasks": list(result.spec.tasks), "seed": result.spec.seed,
                           "first_success": result.first_success, "switch_step": result.switch_step,
                           "success": result.success, "length": result.length}
-                _append(path, record)
+                append_text(path, json.dumps(record) + "\n")
                 finished.append(record)
 
             _, speed = run_episodes(policy, todo, make_env, switching=mode, rule=rule if mode == "cd" else None,

@@ -6,8 +6,8 @@
   ``results.json``, ``table.md``, ``videos/``.
 - ``audit``: one export on one bank -> a PNG per episode, ``audit.jsonl``, ``reliability.png`` +
   ``reliability.json``.
-Every run also writes ``evaluate_config.json`` (the whole config) and ``speed.json`` (measured
-frames/s or env-steps/s).
+Every run also writes ``evaluate_config_<mode>.json`` (the whole config); runs that query a policy
+write ``speed.json`` (measured frames/s or env-steps/s).
 """
 
 from __future__ import annotations
@@ -88,10 +88,10 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
 
 def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     from prismatic_cab.eval import audit
-    from prismatic_cab.eval.bank import Bank, read_episode
+    from prismatic_cab.eval.bank import Bank
     from prismatic_cab.eval.calibration import CalibrationFile
     from prismatic_cab.eval.policy import EvalPolicy
-    from prismatic_cab.eval.scoring import score_episodes
+    from prismatic_cab.eval.scoring import score_bank
 
     policy = EvalPolicy.load(cfg.export, cfg.names[0] if cfg.names else None)
     if not policy.is_bpt:
@@ -111,20 +111,18 @@ def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     else:
         raise ValueError("audit: --calibration is needed (the frozen rule whose theta and L are drawn)")
     vocab = policy.policy.completion_head.vocab
-    rows, posteriors, t_stars = [], [], []
-    for e in bank.episodes if len(bank.episodes) <= 200 else chosen:
-        data = read_episode(bank, e, policy.preprocessing, policy.policy.action_tokenizer)
-        [o] = score_episodes(policy, [data], stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
-                             batch_size=cfg.batch_size)
-        posteriors.append(o.posteriors)
-        t_stars.append(e.t_star)
-        if e in chosen:
-            name = e.recording.replace("/", "_")
-            rows.append(audit.episode_audit(o.posteriors, vocab, rule, o.scores(policy, cfg.readout), e.t_star,
-                                            f"{method} on {e.recording} ({e.task})", out / f"audit_{name}.png",
-                                            heatmap=cfg.heatmap))
+    outputs, speed = score_bank(policy, bank, stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
+                                batch_size=cfg.batch_size, progress=progress)  # the whole bank: reliability
+    atomic_write_json(out / "speed.json", {"audit_scoring": speed})
+    by_episode = {o.episode.recording: o for o in outputs}
+    rows = []
+    for e in chosen:
+        o = by_episode[e.recording]
+        rows.append(audit.episode_audit(o.posteriors, vocab, rule, o.scores(policy, cfg.readout), e.t_star,
+                                        f"{method} on {e.recording} ({e.task})",
+                                        out / f"audit_{e.recording.replace('/', '_')}.png", heatmap=cfg.heatmap))
     audit.write_jsonl(out / "audit.jsonl", rows)
-    table = audit.reliability(posteriors, t_stars, vocab)
+    table = audit.reliability([o.posteriors for o in outputs], [o.episode.t_star for o in outputs], vocab)
     atomic_write_json(out / "reliability.json", table)
     audit.reliability_plot(table, out / "reliability.png", f"{policy.name} on {bank.split}")
     return {"mode": "audit", "out": str(out), "plots": [r["plot"] for r in rows],

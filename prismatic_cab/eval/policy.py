@@ -85,6 +85,14 @@ class EvalPolicy:
         """Table rows this export contributes: ``NAME/kernel`` per readout for BPT, ``NAME`` otherwise."""
         return [f"{self.name}/{r}" for r in readouts] if self.is_bpt else [self.name]
 
+    def readout_scores(self, posteriors: np.ndarray, readout: str = "full", learnable=None) -> np.ndarray:
+        """s_t from BPT posteriors (..., |Y|) for one readout: a fixed kernel, or the learnable one fit on dev."""
+        if readout == "learnable":
+            if learnable is None:
+                raise ValueError("the learnable readout needs the readout fit on the dev bank")
+            return np.asarray(learnable(posteriors), dtype=np.float64)
+        return self.policy.completion_head.vocab.score(posteriors, readout)
+
     def score_kind(self, readout: str = "full") -> str:
         """The rule's ``kernel`` field: the BPT readout, or the baseline head's score."""
         return readout if self.is_bpt else self.head

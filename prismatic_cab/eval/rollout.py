@@ -91,12 +91,7 @@ class _Running:
 def _chunk_scores(policy: EvalPolicy, prediction, readout: str, learnable) -> np.ndarray:
     if not policy.is_bpt:
         return prediction.completion_score.double().cpu().numpy()
-    posterior = prediction.completion.double().cpu().numpy()
-    if readout == "learnable":
-        if learnable is None:
-            raise ValueError("switching on the learnable readout needs the readout fit on the dev bank")
-        return np.stack([learnable(p) for p in posterior])
-    return policy.policy.completion_head.vocab.score(posterior, readout)
+    return policy.readout_scores(prediction.completion.double().cpu().numpy(), readout, learnable)
 
 
 def _query(policy: EvalPolicy, running: list[_Running], stride: int, greedy: bool, generator, readout: str,

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from prismatic_cab.eval.metrics import GROUPS
-from prismatic_cab.util.io import atomic_write_text
+from prismatic_cab.util.io import append_text, atomic_write_text
 
 FIELDS = ("method", "episode", "task", "t_star", "scores")
 
@@ -64,14 +63,7 @@ def write_scores(path: str | Path, records: Iterable[ScoreRecord]) -> Path:
 
 def append_scores(path: str | Path, records: Iterable[ScoreRecord]) -> Path:
     """Append records to a score file (created if missing), one write + fsync per call."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = "".join(_line(r) for r in records)
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    return path
+    return append_text(path, "".join(_line(r) for r in records))
 
 
 def _fail(where: str, what: str) -> None:

@@ -47,11 +47,7 @@ class EpisodeOutputs:
         """s_t of this episode for one readout (BPT) or the head's own score (baselines)."""
         if self.posteriors is None:
             return self.baseline_scores
-        if readout == "learnable":
-            if learnable is None:
-                raise ValueError("the learnable readout needs a readout fit on the dev bank")
-            return np.asarray(learnable(self.posteriors), dtype=np.float64)
-        return policy.policy.completion_head.vocab.score(self.posteriors, readout)
+        return policy.readout_scores(self.posteriors, readout, learnable)
 
 
 def bpt_uniforms(seed: int, recording: str, length: int) -> np.ndarray:

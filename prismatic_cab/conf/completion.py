@@ -45,7 +45,8 @@ class CompletionConfig(ChoiceRegistry):
 class BPTCompletionConfig(CompletionConfig):
     K: int = 20                          # BPT window radius in steps (|Y| = 2*floor((K-1)/2) + 2)
     how_on: bool = True                  # CaB-How: actions attend the same step's BPT token (False = How-OFF)
-    scheduled_sampling: float = 0.0      # How-ON training: P(PHASE_t gets a token sampled from p_t, not the label); 0 = off (paper)
+    # How-ON training: P(PHASE_t gets a token sampled from p_t instead of the label); 0 = off (paper)
+    scheduled_sampling: float = 0.0
 
     def __post_init__(self) -> None:
         require(isinstance(self.K, int) and self.K >= 2, "model.completion.K", "an integer >= 2", self.K)

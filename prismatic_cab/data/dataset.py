@@ -7,9 +7,9 @@ step mask for steps past the segment. With ``t_star_jitter`` a > 0 (the paper's 
 ablation) every label of example i (BPT ids and the baselines' d) uses t* + eps, eps ~ Unif{-a..a}
 drawn from (seed, i) alone, so the global batch stays a pure function of (seed, step) and resume
 is exact. The crop was cut at build time around the clean t*, so the jittered t* is clipped to the
-stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. Reads use the shard indexes' byte ranges (two seeks, no
-tar scan), from a local folder or an fsspec URL (``data/shards/storage.py``); a corrupt sample
-raises ``ShardError`` naming the shard and the key.
+stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. Reads
+use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
+(``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from prismatic_cab.data.shards.format import decode_jpeg, load_npy
 from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.models.text import TextTokenizer
-
 
 _JITTER_STREAM = 0x7157  # keeps the jitter draws apart from any other (seed, index)-keyed draw
 

@@ -99,13 +99,11 @@ class CaBPolicy(nn.Module):
         return torch.cat([image, text], dim=1), segments
 
     # --- training forward ------------------------------------------------------------------------
-    def forward(self, batch: PolicyBatch, prefix: tuple[torch.Tensor, torch.Tensor] | None = None,
-                bpt_inputs: torch.Tensor | None = None) -> PolicyOutput:
-        """Teacher-forced pass; ``prefix`` = a reused ``embed_prefix(batch...)`` result (evaluation re-reads
-        one prefix with successively drawn BPT tokens); ``bpt_inputs`` = the BPT tokens fed into PHASE_t
-        instead of the labels ``batch.bpt_ids`` (scheduled sampling; How-ON only reads them)."""
+    def forward(self, batch: PolicyBatch, bpt_inputs: torch.Tensor | None = None) -> PolicyOutput:
+        """Teacher-forced pass; ``bpt_inputs`` = the BPT tokens fed into PHASE_t instead of the labels
+        ``batch.bpt_ids`` (scheduled sampling; How-ON only reads them)."""
         layout = self.layout(batch.chunk_len)
-        prefix, prefix_segments = prefix or self.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
+        prefix, prefix_segments = self.embed_prefix(batch.frames, batch.text_ids, batch.text_mask)
         phase = batch.bpt_ids if bpt_inputs is None else bpt_inputs
         suffix_ids = layout.token_ids(phase, batch.button_ids, batch.mouse_ids)
         suffix = self.suffix_embed(layout.segments, suffix_ids).to(prefix.dtype)

@@ -209,3 +209,15 @@ def test_bank_load_refuses_missing_file_missing_field_and_duplicates(tmp_path):
     with pytest.raises(BankError, match=rf"{path}: episodes\[0\]: missing field\(s\) \['length'\]"):
         Bank.load(path.parent)
     assert Bank.load(_write(tmp_path / "ok", [GOOD]).parent).episodes[0].t_star == 3
+
+
+def test_banks_of_one_split_with_other_base_seeds_never_share_a_recording_name():
+    """Two dev banks (the study's selection banks, seeds 1 and 2, beside its dev bank, seed 0) must be
+    usable as dev and held-out dev of one E1 run, which refuses shared episode ids."""
+    from prismatic_cab.eval.bank_builder import plan_bank
+
+    plans = {s: plan_bank("dev", ["mine:oak_log", "craft:stick"], 3, ["expert:0.1"], seed=s) for s in (0, 1, 2)}
+    names = {s: {j["recording"] for j in plan} for s, plan in plans.items()}
+    assert names[0] == {f"dev/{t}-{i:04d}" for t in ("mine-oak_log", "craft-stick") for i in range(3)}
+    assert not (names[0] & names[1]) and not (names[1] & names[2]) and not (names[0] & names[2])
+    assert len({j["seed"] for plan in plans.values() for j in plan}) == 9   # episode i: one seed per base seed

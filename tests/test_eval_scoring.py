@@ -155,3 +155,17 @@ def test_sampling_seed_moves_how_on_readouts_only(exports):
     on = _max_diff(out["how-on", 0], out["how-on", 1])
     assert on[0] < 1e-6  # the first readout of a chunk precedes every drawn token
     assert on.max() > 1e-3, on
+
+
+@pytest.mark.parametrize("name", ["how-on", "how-off", "binary"])
+def test_first_position_holds_each_chunks_position_zero_readout(exports, name):
+    """Detection at position 0: every step of a chunk gets the chunk's first readout, which is exactly the
+    deployed stream's readout at the chunk's first step (and differs from it later in the chunk)."""
+    policy = exports[name]
+    data = [_episode(policy, "ep-a", "mine:oak_log", 11, seed=40)]
+    [deployed] = score_episodes(policy, data, stride=4, greedy=False, seed=1)
+    [held] = score_episodes(policy, data, stride=4, greedy=False, seed=1, first_position=True)
+    a, b = (o.scores(policy) if o.posteriors is None else o.posteriors for o in (deployed, held))
+    starts = [0, 0, 0, 0, 4, 4, 4, 4, 8, 8, 8]
+    np.testing.assert_allclose(b, a[starts], atol=1e-6, rtol=0)
+    assert np.abs(a - a[starts]).max() > 1e-4, "the deployed stream must move within a chunk"

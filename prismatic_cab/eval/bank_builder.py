@@ -69,7 +69,8 @@ def plan_bank(split: str, tasks: list[str], episodes_per_task: int, behaviours: 
         for i in range(episodes_per_task):
             rng = np.random.default_rng([seed, zlib.crc32(task.encode()), i])
             behaviour = behaviours[int(rng.integers(len(behaviours)))]
-            plan.append({"recording": f"{split}/{group}-{target}-{i:04d}", "task": task,
+            run = f"-s{seed}" if seed else ""   # banks of one split with other base seeds never share a name
+            plan.append({"recording": f"{split}/{group}-{target}{run}-{i:04d}", "task": task,
                          "seed": episode_seed(split, seed, i), "behaviour": behaviour})
     return plan
 

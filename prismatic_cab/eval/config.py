@@ -28,6 +28,7 @@ class EvaluateConfig:
     bootstrap: int = 2000                 # hierarchical-bootstrap replicates
     L_grid: list[int] = field(default_factory=lambda: list(DEFAULT_L_GRID))
     readouts: list[str] = field(default_factory=lambda: ["full"])  # BPT readouts, one method row each
+    first_position: bool = False          # hold each chunk's position-0 readout over the chunk (detection at pos 0)
     # --- policies ----------------------------------------------------------------------------------
     exports: list[str] = field(default_factory=list)
     names: list[str] = field(default_factory=list)   # method names (default: the export folder names)
@@ -42,6 +43,8 @@ class EvaluateConfig:
     readout: str = "full"                 # the BPT readout whose calibrated rule CD switches by
     videos_per_task: int = 2
     env: str = "testbed"                  # testbed | minestudio (the real game; needs MineStudio + Java)
+    control: str = "learned"              # learned: the policy acts | scripted: the testbed expert acts, the
+    expert_noise: float = 0.0             #   policy only scores (isolates *when*); the expert's noise level
     horizon: int = 0                      # 0 = the paper's T_max (600 single / 1800 composite); smoke runs only
     # --- audit -------------------------------------------------------------------------------------
     export: str = ""
@@ -59,6 +62,10 @@ class EvaluateConfig:
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.horizon >= 0, "horizon", "an integer >= 0 (0 = the paper's T_max)", self.horizon)
         require_choice(self.env, "env", ("testbed", "minestudio"))
+        require_choice(self.control, "control", ("learned", "scripted"))
+        require(self.control == "learned" or self.env == "testbed", "control",
+                "'learned' with --env minestudio (the scripted expert drives the testbed only)", self.control)
+        require(0.0 <= self.expert_noise <= 1.0, "expert_noise", "a level in [0, 1]", self.expert_noise)
         require(self.videos_per_task >= 0, "videos_per_task", "an integer >= 0", self.videos_per_task)
         for r in self.readouts:
             require_choice(r, "readouts", BPT_READOUTS)

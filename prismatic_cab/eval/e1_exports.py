@@ -28,7 +28,7 @@ def _records(method: str, outputs, policy: EvalPolicy, readout: str, learnable) 
 def score_exports(exports: list[str], dev_bank: str | None, test_bank: str, out: str | Path, *,
                   names: list[str] | None = None, readouts: tuple[str, ...] = ("full",), stride: int = 4,
                   greedy: bool = False, seed: int = 0, batch_size: int = 16, frozen: CalibrationFile | None = None,
-                  progress: bool = False) -> tuple[Path | None, Path, dict, dict]:
+                  first_position: bool = False, progress: bool = False) -> tuple[Path | None, Path, dict, dict]:
     """Writes ``out/scores_{dev,test}.jsonl``; returns their paths, each method's identity, and speeds.
 
     Without a dev bank (a test run against a ``frozen`` calibration) only the test bank is scored
@@ -47,7 +47,8 @@ def score_exports(exports: list[str], dev_bank: str | None, test_bank: str, out:
         if policy.name in seen:
             raise ValueError(f"exports: two exports are both named {policy.name!r}; pass --names")
         seen.add(policy.name)
-        kw = {"stride": stride, "greedy": greedy, "seed": seed, "batch_size": batch_size, "progress": progress}
+        kw = {"stride": stride, "greedy": greedy, "seed": seed, "batch_size": batch_size, "progress": progress,
+              "first_position": first_position}
         dev_out = []
         if dev is not None:
             dev_out, speeds[f"{policy.name}|dev"] = score_bank(policy, dev, **kw)

@@ -7,7 +7,13 @@ seeds). Each finished episode is appended as one line to ``episodes.jsonl`` (wri
 at once), so a killed evaluation resumes without redoing finished episodes; a torn last line of a
 killed run is dropped on resume. The first ``videos_per_task`` episodes of each task (per export and
 mode) are kept as VPT recordings under ``videos/``. ``results.json`` and ``table.md`` are
-recomputed from ``episodes.jsonl`` at the end.
+recomputed from ``episodes.jsonl`` at the end. An episode ends at its horizon or as soon as every
+sub-task has succeeded (nothing later changes its outcome).
+
+``control="scripted"`` (beyond the paper; isolates *when*): the testbed's scripted expert (noise
+``expert_noise``) acts and follows the active sub-instruction; the export only supplies the
+completion scores that the CD wrapper switches by. A folder holds one control: records of the
+other are refused on resume.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from prismatic_cab.util.io import append_text
 
 EPISODES_FILE = "episodes.jsonl"
 ENVIRONMENTS = ("testbed", "minestudio")
+CONTROLS = ("learned", "scripted")
 
 
 def resolve_task_sets(tasks: str | list) -> list[tuple[str, ...]]:
@@ -81,6 +88,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
            tasks: str | list = "single", episodes_per_task: int = 10, names: list[str] | None = None,
            readout: str = "full", stride: int = 4, greedy: bool = False, seed: int = 0, batch_size: int = 8,
            videos_per_task: int = 2, horizon: int | None = None, env: str = "testbed",
+           control: str = "learned", expert_noise: float = 0.0,
            progress: bool | None = None) -> tuple[list[dict], dict]:
     """Run (or resume) every (export, switching) pair; returns all episode records and the measured speeds.
 
@@ -89,6 +97,9 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     """
     if env not in ENVIRONMENTS:
         raise ValueError(f"env: expected one of {list(ENVIRONMENTS)}, got {env!r}")
+    if control not in CONTROLS or (control == "scripted" and env != "testbed"):
+        raise ValueError(f"control: expected one of {list(CONTROLS)} ('scripted' on the testbed only), "
+                         f"got {control!r} with env {env!r}")
     out = Path(out)
     progress = sys.stderr.isatty() if progress is None else progress
     if names and len(names) != len(exports):
@@ -101,6 +112,16 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     path = out / EPISODES_FILE
     finished = read_finished(path)
     done = {r["key"] for r in finished}
+    other = sorted({r.get("control", "learned") for r in finished} - {control})
+    if other:
+        raise ValueError(f"{path}: holds episodes under {other[0]} control, this run is {control}; "
+                         "use another --out")
+    make_actor = None
+    if control == "scripted":
+        from prismatic_cab.sim.experts import make_expert
+
+        def make_actor(spec, env):
+            return make_expert(env.env, seed=spec.seed, noise=expert_noise)
     stats, requested = {}, set()
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
@@ -138,7 +159,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             def on_done(result, env, mode=mode, policy=policy):
                 env.close()
                 record = {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
-                          "switching": mode, "how_on": policy.how_on,
+                          "switching": mode, "how_on": policy.how_on, "control": control,
                           "tasks": list(result.spec.tasks), "seed": result.spec.seed,
                           "first_success": result.first_success, "switch_step": result.switch_step,
                           "success": result.success, "length": result.length}
@@ -147,7 +168,8 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
 
             _, speed = run_episodes(policy, todo, make_env, switching=mode, rule=rule if mode == "cd" else None,
                                     stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
-                                    learnable=learnable, on_done=on_done, progress=progress)
+                                    learnable=learnable, on_done=on_done, make_actor=make_actor,
+                                    stop_on_success=True, progress=progress)
             stats[f"{policy.name}|{mode}"] = speed
     # the folder may also hold episodes of other exports, modes or task sets from earlier runs: report only this one's
     return [r for r in finished if r["key"] in requested], stats

@@ -50,7 +50,7 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
         dev_scores, test_scores, method_info, speeds = score_exports(
             cfg.exports, cfg.dev_bank or None, cfg.test_bank, out, names=cfg.names or None,
             readouts=tuple(cfg.readouts), stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
-            batch_size=cfg.batch_size, frozen=frozen, progress=progress)
+            batch_size=cfg.batch_size, frozen=frozen, first_position=cfg.first_position, progress=progress)
         atomic_write_json(out / "speed.json", {"e1_scoring": speeds})
     else:
         dev_scores, test_scores = cfg.dev_scores or None, cfg.test_scores
@@ -76,7 +76,8 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
                              tasks=cfg.task_spec(), episodes_per_task=cfg.episodes_per_task,
                              names=cfg.names or None, readout=cfg.readout, stride=cfg.stride, greedy=cfg.greedy,
                              seed=cfg.seed, batch_size=cfg.batch_size, videos_per_task=cfg.videos_per_task,
-                             horizon=cfg.horizon or None, env=cfg.env, progress=progress)
+                             horizon=cfg.horizon or None, env=cfg.env, control=cfg.control,
+                             expert_noise=cfg.expert_noise, progress=progress)
     how = {r["export"]: bool(r["how_on"]) for r in records}
     summary = summarize_e2(records, cfg.bootstrap, cfg.seed, how=how)
     atomic_write_json(out / "results.json", {"entries": summary["entries"]})

@@ -15,6 +15,13 @@ steps. Switching (the active sub-instruction):
 A switch also happens under ``fs`` mid-chunk the same way. Actions are sampled from the policy
 (temperature 1) with one seeded generator per batch of episodes, or taken greedily; episodes run
 in fixed groups of ``batch_size`` in the order given, so a rerun of the same group is identical.
+
+Scripted control (``make_actor``): another actor (the testbed's scripted expert, which follows the
+active sub-instruction) chooses every action and the policy only supplies the completion scores,
+so the switching rule is judged apart from the policy's control. Under ``fs``/``off`` nothing reads
+those scores, so the policy is not queried at all. ``stop_on_success`` ends an episode once every
+sub-task has succeeded and the last one is active: nothing after that can change its E2 outcome
+(banks keep the full horizon).
 """
 
 from __future__ import annotations
@@ -63,8 +70,9 @@ class _Running:
     """One environment's state between steps."""
 
     def __init__(self, spec: EpisodeSpec, env: EvalEnv, policy: EvalPolicy, frame: Frame, switching: str,
-                 rule: SwitchRule | None) -> None:
-        self.spec, self.env, self.policy = spec, env, policy
+                 rule: SwitchRule | None, actor: Callable[[], dict] | None) -> None:
+        self.spec, self.env, self.policy, self.actor = spec, env, policy, actor
+        self.finished = False
         self.history = [self._prep(frame)]
         self.pending: list[tuple[dict, float]] = []
         self.action: dict = {}
@@ -111,13 +119,17 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
                  switching: str = "off", rule: SwitchRule | None = None, stride: int = 4, greedy: bool = False,
                  seed: int = 0, batch_size: int = 8, learnable=None,
                  on_done: Callable[[EpisodeResult, EvalEnv], None] | None = None,
-                 progress: bool = False) -> tuple[list[EpisodeResult], dict]:
-    """Roll every spec out to its horizon; ``on_done`` sees each result as soon as its group ends."""
+                 make_actor: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
+                 stop_on_success: bool = False, progress: bool = False) -> tuple[list[EpisodeResult], dict]:
+    """Roll every spec out to its horizon (or, with ``stop_on_success``, until every sub-task succeeded);
+    ``on_done`` sees each result as soon as its group ends. ``make_actor(spec, env)`` (called after the
+    reset) gives scripted control: its actions are executed, the policy only scores."""
     if switching not in SWITCHING_MODES:
         raise ValueError(f"switching: expected one of {list(SWITCHING_MODES)}, got {switching!r}")
     if switching == "cd" and rule is None:
         raise ValueError("switching 'cd' needs a calibrated rule (calibration.json)")
     readout = rule.kernel if rule is not None else "full"
+    scores_needed = make_actor is None or switching == "cd"
     results, env_steps, start = [], 0, time.perf_counter()
     bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
     for lo in range(0, len(specs), batch_size):
@@ -126,13 +138,20 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
         running = []
         for spec in group:
             env = make_env(spec)
-            running.append(_Running(spec, env, policy, env.reset(spec.seed), switching, rule))
+            frame = env.reset(spec.seed)
+            actor = make_actor(spec, env) if make_actor is not None else None
+            running.append(_Running(spec, env, policy, frame, switching, rule, actor))
         horizon = max(r.env.max_steps for r in running)
         for t in range(horizon):
-            live = [r for r in running if t < r.env.max_steps]
+            live = [r for r in running if t < r.env.max_steps and not r.finished]
+            if not live:
+                break
             need = [r for r in live if not r.pending]
-            if need:
+            if need and scores_needed:
                 _query(policy, need, stride, greedy, generator, readout, learnable)
+            elif need:   # scripted control without CD: nothing reads the scores
+                for r in need:
+                    r.pending = [({}, float("nan"))] * stride
             switched = []
             for r in live:
                 r.action, score = r.pending.pop(0)
@@ -144,12 +163,16 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
                     switched.append(r)
                 elif fire and len(r.spec.tasks) == 1 and not r.switch_steps:
                     r.switch_steps.append(t)  # single task: the first Complete(t) is its "done" signal
-            if switched:  # re-query at once with the new instruction; its first readout is the switch step's
+            if switched and scores_needed:  # re-query at once with the new instruction (the switch step's readout)
                 _query(policy, switched, stride, greedy, generator, readout, learnable)
                 for r in switched:
                     r.action, _ = r.pending.pop(0)
             for r in live:
-                r.observe(r.env.step(r.action))
+                frame = r.env.step(r.actor() if r.actor is not None else r.action)
+                if scores_needed:   # preprocessing (a JPEG round trip per frame) only for a policy that reads it
+                    r.observe(frame)
+                r.finished = stop_on_success and r.env.active == len(r.spec.tasks) - 1 \
+                    and all(s is not None for s in r.env.first_success)
             env_steps += len(live)
         for r in running:
             result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores))

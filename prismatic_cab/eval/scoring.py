@@ -10,7 +10,10 @@ Cost: the actions are known, so How-OFF and baseline exports need one teacher-fo
 query; How-ON needs one suffix pass per chunk step, because step j's BPT token is drawn from step
 j's posterior before step j+1 is read -- over one KV-cached prefix (``CaBPolicy.cache_prefix``), so
 frames and instruction are encoded once per query (not ``predict``'s token-by-token decode).
-``stride=1`` gives one readout per step that depends on the frames and instruction only. The next
+``stride=1`` gives one readout per step that depends on the frames and instruction only;
+``first_position`` keeps the deployed stride but holds each chunk's position-0 readout (read at START,
+from frames and instruction only, before any BPT token) over the chunk, so detection at position 0 is
+measured on the same schedule at a fraction of the cost (How-ON decodes one position). The next
 episodes are decoded in a background thread while the policy scores the current ones.
 
 Sampling is batch-invariant: step t of an episode draws its BPT token by inverse CDF from a
@@ -98,7 +101,7 @@ def _query_batch(policy: EvalPolicy, data: list[EpisodeData], queries: list[_Que
 
 @torch.no_grad()
 def score_episodes(policy: EvalPolicy, data: list[EpisodeData], *, stride: int = 4, greedy: bool = False,
-                   seed: int = 0, batch_size: int = 16) -> list[EpisodeOutputs]:
+                   seed: int = 0, batch_size: int = 16, first_position: bool = False) -> list[EpisodeOutputs]:
     """Completion outputs of every step of every episode in ``data`` (batched across episodes)."""
     if stride < 1:
         raise ValueError(f"stride: expected an integer >= 1, got {stride}")
@@ -113,7 +116,7 @@ def score_episodes(policy: EvalPolicy, data: list[EpisodeData], *, stride: int =
         batch = _query_batch(policy, data, chunk, stride, text)
         if policy.is_bpt and policy.how_on:
             probs, cached = None, model.cache_prefix(*model.embed_prefix(batch.frames, batch.text_ids, batch.text_mask))
-            for j in range(stride):  # step j's token is drawn before step j+1 is read
+            for j in range(1 if first_position else stride):  # step j's token is drawn before step j+1 is read
                 probs = model.completion_from_cache(cached, batch).float().softmax(-1)
                 u = torch.stack([uniforms[q.row][min(q.start + j, data[q.row].episode.length - 1)] for q in chunk])
                 batch.bpt_ids[:, j] = draw_from_posterior(probs[:, j], u.to(probs.device), greedy)
@@ -121,6 +124,8 @@ def score_episodes(policy: EvalPolicy, data: list[EpisodeData], *, stride: int =
         else:
             completion = model(batch).completion
             result = completion.float().softmax(-1) if policy.is_bpt else model.completion_score(completion)
+        if first_position:   # position 0's readout for every step of the chunk
+            result = result[:, :1].expand_as(result)
         result = result.double().cpu().numpy()
         for i, q in enumerate(chunk):
             n = min(stride, data[q.row].episode.length - q.start)
@@ -130,7 +135,8 @@ def score_episodes(policy: EvalPolicy, data: list[EpisodeData], *, stride: int =
 
 
 def score_bank(policy: EvalPolicy, bank: Bank, *, stride: int = 4, greedy: bool = False, seed: int = 0,
-               batch_size: int = 16, episodes_per_read: int = 8, progress: bool = False) -> tuple[list, dict]:
+               batch_size: int = 16, episodes_per_read: int = 8, first_position: bool = False,
+               progress: bool = False) -> tuple[list, dict]:
     """Outputs for every bank episode, plus the measured speed (frames/s = scored steps per second)."""
     episodes, results = list(bank.episodes), []
     start, steps = time.perf_counter(), 0
@@ -144,7 +150,8 @@ def score_bank(policy: EvalPolicy, bank: Bank, *, stride: int = 4, greedy: bool 
         for i in range(len(groups)):
             data = pending.result()
             pending = pool.submit(read, groups[i + 1]) if i + 1 < len(groups) else None
-            results += score_episodes(policy, data, stride=stride, greedy=greedy, seed=seed, batch_size=batch_size)
+            results += score_episodes(policy, data, stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
+                                      first_position=first_position)
             done = sum(d.episode.length for d in data)
             steps += done
             bar.update(done)

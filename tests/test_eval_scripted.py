@@ -1,0 +1,107 @@
+"""E2 under scripted control: the testbed expert acts, the policy only scores, the wrapper switches (issue 11).
+
+Why these checks: scripted control is only meaningful if (1) the executed actions are the expert's, step for
+step, (2) under FS the policy is never asked (nothing reads its scores), (3) under CD the switch is the
+policy's wrapper's, and (4) a results folder never mixes the two controls. ``stop_on_success`` must end an
+episode only once its outcome can no longer change, and banks keep the full horizon.
+"""
+
+from __future__ import annotations
+
+import pytest
+from conftest import tiny_config
+from eval_fixtures import make_export
+
+from prismatic_cab.eval.config import EvaluateConfig
+from prismatic_cab.eval.e2 import run_e2
+from prismatic_cab.eval.envs import TestbedEnv
+from prismatic_cab.eval.policy import EvalPolicy
+from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
+from prismatic_cab.eval.switching import SwitchRule
+from prismatic_cab.sim.experts import make_expert
+
+COMPOSITE = ("mine:oak_log", "craft:crafting_table")
+SEED, HORIZON = 5, 1800
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+@pytest.fixture(scope="module")
+def export(tmp_path_factory):
+    return make_export(tmp_path_factory.mktemp("exports") / "cab", tiny_config("how-on"), seed=0)
+
+
+def _expert(spec, env):
+    return make_expert(env.env, seed=spec.seed, noise=0.0)
+
+
+def _by_hand(switch_at: int, horizon: int) -> list:
+    """The same expert episode stepped directly, switching at ``switch_at``: the reference outcome."""
+    env = TestbedEnv(COMPOSITE, max_steps=horizon)
+    env.reset(SEED)
+    expert = make_expert(env.env, seed=SEED, noise=0.0)
+    for t in range(horizon):
+        if t == switch_at:
+            env.set_active(1)
+        env.step(expert())
+        if env.active == 1 and all(s is not None for s in env.first_success):
+            break
+    return env.first_success
+
+
+def test_scripted_fs_executes_the_experts_actions_and_never_queries_the_policy(export, monkeypatch):
+    policy = EvalPolicy.load(export)
+    monkeypatch.setattr(policy.policy, "predict", lambda *a, **k: pytest.fail("FS under scripted control "
+                                                                             "must not query the policy"))
+    spec = EpisodeSpec("comp", COMPOSITE, SEED)
+    (result,), _ = run_episodes(policy, [spec], lambda s: TestbedEnv(s.tasks, max_steps=HORIZON), switching="fs",
+                                make_actor=_expert, stop_on_success=True)
+    assert result.switch_steps == [HORIZON // 2]
+    assert result.first_success == _by_hand(HORIZON // 2, HORIZON)   # the expert's actions, step for step
+    assert result.success and HORIZON // 2 < result.length < HORIZON   # stopped once both succeeded
+    # without stop_on_success (how banks are rolled out) the episode keeps the full horizon
+    (full,), _ = run_episodes(policy, [spec], lambda s: TestbedEnv(s.tasks, max_steps=HORIZON), switching="fs",
+                              make_actor=_expert, stop_on_success=False)
+    assert full.length == HORIZON and full.first_success == result.first_success
+
+
+def test_scripted_cd_switches_by_the_policys_scores(export, monkeypatch):
+    policy = EvalPolicy.load(export)
+    calls = []
+    predict = policy.policy.predict
+
+    def spy(*a, **k):
+        calls.append(1)
+        return predict(*a, **k)
+
+    monkeypatch.setattr(policy.policy, "predict", spy)
+    spec = EpisodeSpec("comp", COMPOSITE, SEED)
+    make_env = lambda s: TestbedEnv(s.tasks, max_steps=400)  # noqa: E731
+    (fires,), _ = run_episodes(policy, [spec], make_env, switching="cd", rule=SwitchRule("full", -1.0, 1),
+                               make_actor=_expert, stop_on_success=True, greedy=True)
+    assert fires.switch_steps == [0] and calls   # theta below every score: the wrapper switches at once
+    assert fires.first_success == _by_hand(0, 400)   # ... and the expert then follows the second instruction
+    (never,), _ = run_episodes(policy, [spec], make_env, switching="cd", rule=SwitchRule("full", 1e9, 1),
+                               make_actor=_expert, stop_on_success=True, greedy=True)
+    assert never.switch_steps == [] and never.first_success[0] is not None and never.first_success[1] is None
+    assert never.length == 400   # the first subtask succeeded but no switch came: the outcome stays open
+
+
+def test_a_results_folder_holds_one_control(export, tmp_path):
+    kw = {"calibration": None, "switching": ["fs"], "tasks": ["mine:dirt"], "episodes_per_task": 1,
+          "horizon": 8, "videos_per_task": 0}
+    records, _ = run_e2([str(export)], tmp_path / "e2", control="scripted", **kw)
+    assert [r["control"] for r in records] == ["scripted"]
+    with pytest.raises(ValueError, match="holds episodes under scripted control, this run is learned"):
+        run_e2([str(export)], tmp_path / "e2", control="learned", **kw)
+    with pytest.raises(ValueError, match="control"):
+        run_e2([str(export)], tmp_path / "other", control="scripted", env="minestudio", **kw)
+
+
+def test_config_refuses_scripted_control_off_the_testbed():
+    with pytest.raises(ValueError, match="control"):
+        EvaluateConfig(mode="e2", out="x", exports=["e"], control="scripted", env="minestudio")
+    with pytest.raises(ValueError, match="control"):
+        EvaluateConfig(mode="e2", out="x", exports=["e"], control="puppet")
+    with pytest.raises(ValueError, match="expert_noise"):
+        EvaluateConfig(mode="e2", out="x", exports=["e"], control="scripted", expert_noise=1.5)

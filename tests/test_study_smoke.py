@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from prismatic_cab.study.pipeline import STAGES
+from prismatic_cab.study import pipeline
+from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better
+from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish
 
 ROOT = Path(__file__).resolve().parents[1]
 CLAIMS = ("(a) CaB-When has the lowest R_worst", "(b) the full kernel beats", "(c) CD cuts Overrun",
@@ -49,34 +50,82 @@ def test_presets_are_validated_and_name_the_field():
         get_preset("medium")
 
 
+def test_scheduler_respects_needs_and_fills_both_cores(tmp_path, monkeypatch):
+    """Stages start once their needs are done, 1-core stages run side by side, a 2-core one runs alone."""
+    events, lock = [], __import__("threading").Lock()
+
+    def body(name, hold):
+        def run(out, p):
+            with lock:
+                events.append(("start", name))
+            time.sleep(hold)
+            with lock:
+                events.append(("end", name))
+            return [], {"name": name}
+        return run
+    table = (Stage("a", body("a", 0.05), (), 2), Stage("b", body("b", 0.3), ("a",), 1),
+             Stage("c", body("c", 0.3), ("a",), 1), Stage("d", body("d", 0.05), ("b", "c"), 2),
+             Stage("x", body("x", 0.01), ("d",), 1, ablation=True))
+    monkeypatch.setattr(pipeline, "STAGES", table)
+    records = pipeline.run_all(tmp_path, get_preset("full"), cores=2)
+    assert list(records) == ["a", "b", "c", "d"]   # the full preset has no ablation rows: "x" is not run
+    at = {e: i for i, e in enumerate(events)}
+    assert at[("end", "a")] < min(at[("start", "b")], at[("start", "c")])
+    assert max(at[("start", "b")], at[("start", "c")]) < min(at[("end", "b")], at[("end", "c")])  # side by side
+    assert at[("start", "d")] > max(at[("end", "b")], at[("end", "c")])
+    assert all((tmp_path / n / ".done").exists() for n in "abcd")
+    events.clear()
+    assert list(pipeline.run_all(tmp_path, get_preset("full"))) == ["a", "b", "c", "d"] and events == []  # markers
+
+    def boom(out, p):
+        raise RuntimeError("stage b broke")
+    monkeypatch.setattr(pipeline, "STAGES", (Stage("a2", body("a2", 0.01), (), 1), Stage("b2", boom, ("a2",), 1),
+                                             Stage("c2", body("c2", 0.01), ("b2",), 1)))
+    with pytest.raises(RuntimeError, match="stage b broke"):
+        pipeline.run_all(tmp_path, get_preset("full"))
+    assert not (tmp_path / "c2" / ".done").exists()
+
+
 def test_smoke_study_end_to_end_and_resume(tmp_path):
     out = tmp_path / "study"
     first, seconds = _run(out)
     print(f"smoke study: {seconds:.1f}s, stages {first['stage_seconds']}")
     assert first["skipped"] == []
-    for name, _ in STAGES:
+    names = [s.name for s in stages_for(get_preset("smoke"))]
+    assert "ablation_e2" in names and "select" in names
+    for name in names:
         marker = json.loads((out / name / ".done").read_text())
         assert {"command", "seconds", "summary"} <= set(marker), name
-    assert (out / "report" / ".done").exists()
+    assert (out / "report_ablations" / ".done").exists()   # the smoke preset has one ablation row
     config = json.loads((out / "study_config.json").read_text())
     assert config["preset"]["name"] == "smoke" and config["preset"]["max_steps"] == get_preset("smoke").max_steps
     for rel in ("e1/results.json", "e1/table.md", "e1/calibration.json", "e1_controls/eval/results.json",
                 "e1_controls/eval/table.md", "e2/results.json", "e2/table.md", "audit/reliability.png",
-                "audit/reliability.json", "report.md"):
+                "audit/reliability.json", "report.md", "select/choice.json", "e2_single/results.json",
+                "e2_scripted/results.json", "ablations/e1/eval/results.json", "ablations/e2/K40/results.json",
+                "training_curves.png", "e1_position0/results.json"):
         assert (out / rel).is_file(), rel
     assert list((out / "audit").glob("audit_*.png")), "no audit plot"
     for m in ("binary", "hazard", "progress", "signed_distance", "cab_when", "cab"):
         assert (out / "exports" / m / "model.safetensors").is_file(), m
     report = (out / "report.md").read_text()
     for section in ("## E1 (Table 1)", "## Readout ablation", "## Controls", "## E2 (Table 2)",
-                    "## Bank event rates", "## Wall time per stage", "reliability.png", "git commit"):
+                    "## Bank event rates", "## Wall time per stage", "reliability.png", "git commit",
+                    "## Setting selection", "## Training", "## E2 Single-SR", "## E2 with scripted control",
+                    "## Ablations", "| K40 |", "## Detection at chunk position 0", "- success:", "- false trigger:",
+                    "- late trigger:"):
         assert section in report, section
     verdicts = [line for line in report.splitlines() if line.startswith("- (")]
     assert len(verdicts) == 4 and all(v.startswith(f"- {c}") for v, c in zip(verdicts, CLAIMS)), verdicts
     assert all(any(f"**{w}**" in v for w in (HOLDS, FAILS, OPEN)) for v in verdicts), verdicts
 
+    published = publish(out, tmp_path / "docs" / "testbed.md")   # what docs/results/testbed.md is made with
+    text = (tmp_path / "docs" / "testbed.md").read_text()
+    assert "](testbed/training_curves.png)" in text and all(p.is_file() for p in published)
+    assert {p.name for p in published} >= {"training_curves.png", "reliability.png", "study_config.json"}
+
     second, seconds = _run(out)
-    assert set(second["skipped"]) == {name for name, _ in STAGES} | {"report"}
+    assert set(second["skipped"]) == set(names) | {"report_ablations"}
     assert seconds < 15, f"a fully done study took {seconds:.1f}s to re-check"
 
 

@@ -2,10 +2,14 @@
 
     python vla_scripts/run_study.py --preset smoke --out runs/study_smoke     # <= 3 minutes, CI
     python vla_scripts/run_study.py --preset full  --out runs/study           # <= 90 minutes (make study)
+    python vla_scripts/run_study.py --preset ablations --out runs/study      # full + the ablation rows
 
-Stages (``prismatic_cab.study.pipeline``): data (noised-expert VPT recordings -> shards), train (the six
+Stages (``prismatic_cab.study.pipeline``, a graph run on the box's 2 cores): data (noised-expert VPT
+recordings -> shards), select (frozen vs trained vision sweep, by dev E1), train (the six
 ``configs/testbed`` methods), exports, banks (dev/test), e1 (+ readout ablation), e1_controls, e2 (When x
-How), audit, report. Each writes ``DIR/<stage>/.done`` and is skipped on rerun, so a stopped study
+How), e2_single (Single-SR, 32 tasks), e2_scripted (the expert acts, the wrappers switch), audit,
+ablation_* (``ablations`` preset only), report. The ``ablations`` preset shares a folder with ``full``.
+Each writes ``DIR/<stage>/.done`` and is skipped on rerun, so a stopped study
 continues where it stopped. Sizes are the preset's (``prismatic_cab.study.presets``), written resolved to
 ``DIR/study_config.json``. Thin on purpose: the logic lives in ``prismatic_cab.study``. Last line: JSON.
 """
@@ -20,8 +24,9 @@ import time
 from pathlib import Path
 
 from prismatic_cab.study import pipeline
-from prismatic_cab.study.presets import PRESETS, get_preset
-from prismatic_cab.study.report import write_report
+from prismatic_cab.study import stages as study_stages
+from prismatic_cab.study.presets import E1_READOUTS, METHODS, PRESETS, get_preset, same_study
+from prismatic_cab.study.report import publish, write_report
 
 
 def git_commit() -> str:
@@ -37,34 +42,38 @@ def main(argv: list[str]) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", required=True, choices=sorted(PRESETS), help="study sizes")
     parser.add_argument("--out", required=True, help="study folder (stages resume from its done markers)")
+    parser.add_argument("--publish", default="", help="also copy report.md and the files it links to here "
+                                                       "(e.g. docs/results/testbed.md)")
     args = parser.parse_args(argv)
     preset, out = get_preset(args.preset), Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     command = " ".join([Path(sys.executable).name, "vla_scripts/run_study.py", *argv])
     commit = git_commit()
     config = {"preset": preset.to_json(), "out": str(out), "command": command, "git_commit": commit,
-              "python": sys.executable, "methods": list(pipeline.METHODS),
-              "e1_readouts": list(pipeline.E1_READOUTS),
-              "bank_behaviour": pipeline.behaviours(out, preset),
-              "stages": [*(s for s, _ in pipeline.STAGES), "report"]}
+              "python": sys.executable, "methods": list(METHODS), "e1_readouts": list(E1_READOUTS),
+              "bank_behaviour": study_stages.behaviours(out, preset),
+              "stages": [*(s.name for s in pipeline.stages_for(preset)), "report"]}
     config_path = out / "study_config.json"
     if config_path.exists():
         old = json.loads(config_path.read_text())
-        if old["preset"] != json.loads(json.dumps(config["preset"])):   # tuples read back as lists
+        if not same_study(old["preset"], json.loads(json.dumps(config["preset"]))):   # tuples read back as lists
             raise SystemExit(f"out: {out} holds a study with other preset settings ({old['preset']['name']}); "
                              "use another --out")
     config_path.write_text(json.dumps(config, indent=1))
     start = time.perf_counter()
     stages = {}
     try:
-        for group in pipeline.STAGE_GROUPS:
-            stages.update(pipeline.run_group(out, preset, group))
-        report = pipeline.run_stage(out, "report", lambda: ([], write_report(out, command, commit, stages)))
+        stages.update(pipeline.run_all(out, preset))
+        report_name = "report" if not preset.ablations else "report_ablations"
+        report = pipeline.run_stage(out, report_name,
+                                    lambda: ([], write_report(out, command, commit, stages, preset)))
     except pipeline.StageError as err:
         raise SystemExit(str(err)) from None
+    if args.publish:
+        publish(out, Path(args.publish))
     summary = {"out": str(out), "preset": preset.name, "seconds": round(time.perf_counter() - start, 2),
                "stage_seconds": {k: s["seconds"] for k, s in stages.items()},
-               "skipped": [k for k, s in {**stages, "report": report}.items() if s["skipped"]],
+               "skipped": [k for k, s in {**stages, report_name: report}.items() if s["skipped"]],
                "report": str(out / "report.md"), "claims": report["summary"]["claims"]}
     print(json.dumps(summary))
     return summary

@@ -6,23 +6,28 @@ so all sizes live here, are validated (errors name the field) and are written re
 is required.
 
 ``smoke`` -- an integration test, <= 3 minutes on the 2-core lab machine (measured, see the README):
-2 tasks (craft:crafting_table, mine:oak_log), 3 noised-expert training episodes per task, 20 steps per
-method (global batch 4, one process per training, two trainings at a time), banks of 2 episodes per task
-with horizon 60, E1 bootstrap 200, E2 one composite x 1 episode at horizon 60. Its numbers mean nothing.
+2 tasks (craft:crafting_table, mine:oak_log), 3 noised-expert training episodes per task, a 2-setting
+select sweep and 20 steps per training (global batch 4, one process per training, two at a time), banks of
+2 episodes per task with horizon 60, E1 bootstrap 200, E2 one composite x 1 episode at horizon 60,
+Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 
-``full`` -- sized for <= 90 minutes on 2 CPU cores (an estimate from the README's measured speeds; it has
-NOT been run yet): 8 tasks (2 per group: craft crafting_table/stick, combat cow/chicken, mine
-oak_log/iron_ore, smelt iron_ingot/cooked_beef), 12 training episodes per task with noise 0.1, 1500 steps
-per method (2 ranks x 8, about 5 minutes each), banks of 4 episodes per task at the full 600 horizon
-(64 episodes, 38,400 frames scored by six methods), E2 on 4 composites whose subtasks are all trained
-(oak_log>crafting_table, oak_log>stick, iron_ore>iron_ingot, cow>cooked_beef) x 2 episodes at the full
-1800 horizon, bootstrap 2000. Estimated: data 2 min, training 30 min, exports 1 min, banks 6 min,
-E1 15 min, E2 12 min, rest 2 min.
+``full`` -- sized for <= 90 minutes of the 2-core box's time (trainings dominate; see the README for the
+measured wall time): 8 tasks (2 per group: craft crafting_table/stick, combat cow/chicken, mine
+oak_log/iron_ore, smelt iron_ingot/cooked_beef), 24 training episodes per task with noise 0.1 (432 train
+segments), 1000 steps of global batch 16 per training (2 ranks x 8; 0.25-0.4 s per step), a 3-setting
+select sweep of CaB-When (vision frozen / trained / trained and deeper; the winner's run is the study's
+cab_when), banks of 4 episodes per task at the full 600 horizon (32 per split), E2 on 4 composites whose
+subtasks are all trained (oak_log>crafting_table, oak_log>stick, iron_ore>iron_ingot, cow>cooked_beef)
+x 2 episodes at the full 1800 horizon (learned and scripted control), Single-SR over all 32 single tasks
+x 1 episode at 600, bootstrap 2000. The paper uses 50 episodes per task and a pretrained 3B model.
+
+``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and scheduled
+sampling p = 0.5 (the main cab run is the K = 20, a = 0 row); it shares ``full``'s folder and stages.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 METHODS = ("binary", "hazard", "progress", "signed_distance", "cab_when", "cab")
 BPT_METHODS = ("cab_when", "cab")
@@ -51,6 +56,12 @@ class StudyPreset:
     e2_episodes_per_task: int
     e2_horizon: int                   # 0 = the paper's T_max (1800 for composites)
     workers: int                      # recording / shard / bank worker processes
+    sweep: tuple[tuple[str, tuple[str, ...]], ...]   # (setting name, train.py overrides) for the select stage
+    select_bank_episodes_per_task: int  # per task and selection bank (two dev-split banks of noised experts)
+    e2_single_episodes_per_task: int  # learned-control Single-SR ...
+    e2_single_tasks: tuple[str, ...]  # ... over these single tasks; () = all 32
+    scripted_noise: float             # the scripted expert's noise under scripted control
+    ablations: tuple[tuple[str, tuple[str, ...]], ...] = ()   # (row, extra train.py overrides of cab); () = none
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, expected: str) -> None:
@@ -73,10 +84,34 @@ class StudyPreset:
         need(all(set(c.split("+")) <= trained for c in self.e2_composites), "e2_composites",
              f"composites of trained tasks {sorted(trained)}")
         need(self.e2_episodes_per_task >= 1, "e2_episodes_per_task", "an integer >= 1")
+        names = [name for name, _ in self.sweep]
+        need(len(names) >= 1 and len(set(names)) == len(names) and all(n.isidentifier() for n in names), "sweep",
+             "distinct setting names (identifiers), each with its train.py overrides")
+        need(all(len(args) % 2 == 0 and all(a.startswith("--") for a in args[::2]) for _, args in self.sweep),
+             "sweep", "overrides as '--field', 'value' pairs")
+        need(self.select_bank_episodes_per_task >= 1, "select_bank_episodes_per_task", "an integer >= 1")
+        need(self.e2_single_episodes_per_task >= 1, "e2_single_episodes_per_task", "an integer >= 1")
+        need(0.0 <= self.scripted_noise <= 1.0, "scripted_noise", "a level in [0, 1]")
+        rows = [row for row, _ in self.ablations]
+        need(len(set(rows)) == len(rows) and all(r.isidentifier() and r != "main" for r in rows), "ablations",
+             "distinct row names (identifiers other than 'main', the main cab run)")
+        need(all(len(a) % 2 == 0 and all(x.startswith("--") for x in a[::2]) for _, a in self.ablations),
+             "ablations", "overrides as '--field', 'value' pairs")
 
     def to_json(self) -> dict:
         return asdict(self)
 
+
+#: the select stage's settings of the sweep method (CaB-When): the vision encoder frozen (the paper's
+#: default) or trained, and trained with a deeper, wider encoder (the model-size lever on the part that
+#: must read the boundary from pixels). Same data, steps and seed; the best by held-out dev F1 wins.
+FULL_SWEEP = (
+    ("frozen", ("--model.freeze_vision", "true")),
+    ("trained", ("--model.freeze_vision", "false")),
+    ("trained_deep", ("--model.freeze_vision", "false", "--model.backbone.vision_hidden_size", "64",
+                      "--model.backbone.vision_num_layers", "2", "--model.backbone.vision_intermediate_size", "128")),
+)
+SWEEP_METHOD = "cab_when"
 
 PRESETS: dict[str, StudyPreset] = {
     "smoke": StudyPreset(
@@ -85,18 +120,41 @@ PRESETS: dict[str, StudyPreset] = {
         parallel=2,
         loader_workers=0, bank_episodes_per_task=2, bank_horizon=60, bank_experts=("expert:0.1", "expert:0.4"),
         bootstrap=200, e2_composites=("mine:oak_log+craft:crafting_table",), e2_episodes_per_task=1,
-        e2_horizon=60, workers=2),
+        e2_horizon=60, workers=2,
+        sweep=(("frozen", ("--model.freeze_vision", "true")), ("trained", ("--model.freeze_vision", "false"))),
+        select_bank_episodes_per_task=1, e2_single_episodes_per_task=1, e2_single_tasks=("mine:oak_log",),
+        scripted_noise=0.1,
+        ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
         name="full", tasks=("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log",
                             "mine:iron_ore", "smelt:iron_ingot", "smelt:cooked_beef"),
-        train_episodes_per_task=12, train_noise=0.1, data_seed=0, max_steps=1500, save_interval=500,
+        train_episodes_per_task=24, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500,
         global_batch_size=16,
         per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=4,
         bank_horizon=0, bank_experts=("expert:0.1", "expert:0.4"), bootstrap=2000,
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
-        e2_episodes_per_task=2, e2_horizon=0, workers=2),
+        e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
+        e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1),
 }
+
+
+#: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),
+#: and issue 11's scheduled-sampling row (earlier BPT inputs sampled from the model with probability 0.5)
+ABLATION_ROWS = (
+    ("K40", ("--model.completion.K", "40")),
+    ("K60", ("--model.completion.K", "60")),
+    ("jitter10", ("--data.t_star_jitter", "10")),
+    ("jitter20", ("--data.t_star_jitter", "20")),
+    ("sched_sampling", ("--model.completion.scheduled_sampling", "0.5")),
+)
+PRESETS["ablations"] = replace(PRESETS["full"], name="ablations", ablations=ABLATION_ROWS)
+
+
+def same_study(a: dict, b: dict) -> bool:
+    """Two resolved presets may share a study folder: equal but for the name and the ablation rows."""
+    strip = ("name", "ablations")
+    return {k: v for k, v in a.items() if k not in strip} == {k: v for k, v in b.items() if k not in strip}
 
 
 def get_preset(name: str) -> StudyPreset:

@@ -111,7 +111,128 @@ def learned(controls: dict) -> dict[str, dict]:
     return rows
 
 
-def write_report(out: Path, command: str, commit: str, stages: dict[str, dict]) -> dict:
+def _records(path: str | Path) -> list[dict]:
+    path = Path(path)
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+def position_split(record: dict) -> tuple[float | None, float | None]:
+    """BPT loss at chunk position 0 (read at START) and the mean over positions >= 1 (after a BPT token)."""
+    pos = sorted(int(k[len("bpt_loss_pos"):]) for k in record if k.startswith("bpt_loss_pos"))
+    if not pos:
+        return None, None
+    later = [record[f"bpt_loss_pos{i}"] for i in pos if i > 0]
+    return record.get("bpt_loss_pos0"), (sum(later) / len(later) if later else None)
+
+
+def train_stats(metrics: str | Path) -> dict:
+    """From a run's metrics.jsonl (robust to resumes): samples/s (median over log intervals), the summed
+    step time in seconds (the training loop's own clock, without start-up), and the last record."""
+    rows = _records(metrics)
+    if not rows:
+        return {"samples_per_s": None, "train_seconds": None, "last": {}}
+    rates = sorted(r["samples_per_s"] for r in rows if "samples_per_s" in r)
+    seconds, prev = 0.0, 0
+    for r in rows:
+        seconds += r.get("step_time_s", 0.0) * (r["step"] - prev)
+        prev = r["step"]
+    return {"samples_per_s": rates[len(rates) // 2] if rates else None, "train_seconds": seconds, "last": rows[-1]}
+
+
+def training_curves(runs: dict[str, dict], path: Path) -> None:
+    """Loss and BPT loss by step per method; BPT loss at position 0 vs later positions for the BPT methods."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for name, run in runs.items():
+        rows = _records(run["metrics"])
+        steps = [r["step"] for r in rows]
+        axes[0].plot(steps, [r["loss"] for r in rows], label=name)
+        if rows and "loss_bpt" in rows[0]:
+            axes[1].plot(steps, [r["loss_bpt"] for r in rows], label=name)
+            split = [position_split(r) for r in rows]
+            axes[2].plot(steps, [a for a, _ in split], label=f"{name} pos 0")
+            axes[2].plot(steps, [b for _, b in split], "--", label=f"{name} pos 1-5")
+    for ax, title in zip(axes, ("training loss (all parts)", "completion-head loss", "BPT loss by chunk position")):
+        ax.set_title(title)
+        ax.set_xlabel("step")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _e2_rows(results: dict, cols: tuple[str, ...]) -> list[str]:
+    rows = []
+    for e in results["entries"]:
+        ci = e.get("ci", {})
+        rows.append(f"| {e['export']} | {'ON' if e.get('how') else 'OFF'} | {e['switching'].upper()} | "
+                    + " | ".join(_ci(e.get(k), ci.get(k)) for k in cols) + f" | {e.get('n_episodes')} |")
+    return rows
+
+
+def selection_section(choice: dict) -> list[str]:
+    L = ["## Setting selection (select stage: the sweep method on two dev-split banks of noised experts)", "",
+         f"Chosen: **{choice['setting']}** (`{' '.join(choice['overrides'])}`), by {choice['by']}.", "",
+         "| setting | held-out dev F1 | calibration-bank F1 | samples/s | training loop s |", "|---|---|---|---|---|"]
+    for name, row in choice["f1"].items():
+        t = train_stats(choice["training"][name]["metrics"])
+        L.append(f"| {name} | {_ci(row['f1'], row['ci'])} | {_pct(row.get('dev_f1'))} | "
+                 f"{_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
+    return L + [""]
+
+
+def _num(x, digits: int = 1) -> str:
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
+def training_section(train: dict) -> list[str]:
+    L = ["## Training (the six methods, same data, steps and seed; curves: [training_curves.png](training_curves.png))",
+         "", "BPT loss by chunk position: position 0 is read at START (frames and instruction only); with How-ON, "
+         "positions 1-5 also see the teacher-forced BPT token of the step before. Samples/s: median over log "
+         "intervals; training loop "
+         "s: the loop's own step times summed (start-up excluded).", "",
+         "| method | steps | training loop s | samples/s | final loss | BPT acc | BPT loss pos 0 | BPT loss pos 1-5 |",
+         "|---|---|---|---|---|---|---|---|"]
+    for m in METHODS:
+        t = train_stats(train[m]["metrics"])
+        last = t["last"]
+        p0, later = position_split(last)
+        L.append(f"| {m} | {last.get('step')} | {_num(t['train_seconds'])} | {_num(t['samples_per_s'])} | "
+                 f"{_num(last.get('loss'), 3)} | {_num(last.get('bpt_accuracy'), 3)} | {_num(p0, 3)} | "
+                 f"{_num(later, 3)} |")
+    return L + [""]
+
+
+def ablation_section(out: Path, p) -> list[str]:
+    """The paper's ablations (ii) K and (iii) jitter and the scheduled-sampling row: E1 and E2 with 95% CIs."""
+    from prismatic_cab.study.ablations import MAIN_ROW
+
+    e1 = _load(out / "ablations" / "e1" / "eval" / "results.json")
+    e2 = {MAIN_ROW: next((e for e in _load(out / "e2" / "results.json")["entries"]
+                          if e["export"] == "cab" and e["switching"] == "cd"), None)}
+    for row, _ in p.ablations:
+        e2[row] = next(iter(_load(out / "ablations" / "e2" / row / "results.json")["entries"]), None)
+
+    def cells(row: str) -> str:
+        k = f"{row}/full"
+        e = e2.get(row) or {}
+        return (f"{_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
+                f"{_ci(e.get('composite_sr'), e.get('ci', {}).get('composite_sr'))} | "
+                f"{_ci(e.get('sr2_given_1'), e.get('ci', {}).get('sr2_given_1'))} |")
+    overrides = {row: " ".join(args) for row, args in p.ablations}
+    L = ["## Ablations (the `cab` method retrained per row; E1 test bank, E2 composites under CD)", "",
+         "Rows are paired on the same banks and E2 seeds; `main` is the study's `cab` run (K = 20, a = 0, "
+         "scheduled sampling off). Jittered rows train on t* + eps and are evaluated with the clean t*.", "",
+         "| row | overrides | E1 F1 | E1 False Completion | E2 Composite-SR | SR_{2|1} |", "|---|---|---|---|---|---|"]
+    L += [f"| {row} | {'K = 20, a = 0' if row == MAIN_ROW else overrides[row]} | " + cells(row)
+          for row in [MAIN_ROW, *overrides]]
+    return L + [""]
+
+
+def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None) -> dict:
     e1, e2 = _load(out / "e1" / "results.json"), _load(out / "e2" / "results.json")
     controls = _load(out / "e1_controls" / "eval" / "results.json")
     status = learned(controls)
@@ -120,11 +241,20 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict]) 
     L = [f"# Testbed study ({out.name})", "",
          f"- command: `{command}`", f"- git commit: `{commit}`",
          "- configuration: [study_config.json](study_config.json)",
-         f"- total wall time of the stages: {sum(s['seconds'] for s in stages.values()):.1f} s", "",
-         "## Wall time per stage", "", "| stage | seconds (when run) | this run |", "|---|---|---|"]
-    L += [f"| {k} | {s['seconds']:.1f} | {'skipped (done marker)' if s.get('skipped') else 'ran'} |"
-          for k, s in stages.items()]
-    L += ["", "## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
+         f"- stage seconds summed: {sum(s['seconds'] for s in stages.values()):.1f} s (stages overlap; see the "
+         "start and finish times below)", "",
+         "## Wall time per stage", "",
+         "Stages run side by side where their inputs allow (2 cores); seconds are the stage's last invocation "
+         "(a stage resumed after a stop counts only its last part; the trainings' own loop times are in the "
+         "training table).", "", "| stage | started (UTC) | finished (UTC) | seconds | this run |",
+         "|---|---|---|---|---|"]
+    L += [f"| {k} | {s.get('started_at', 'n/a')} | {s.get('finished_at', 'n/a')} | {s['seconds']:.1f} | "
+          f"{'skipped (done marker)' if s.get('skipped') else 'ran'} |" for k, s in stages.items()]
+    L += ["", *selection_section(stages["select"]["summary"])]
+    train = {m: stages["train"]["summary"][m] for m in METHODS}
+    training_curves(train, out / "training_curves.png")
+    L += training_section(train)
+    L += ["## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
           "|---|" + "---|" * len(groups)]
     for split, b in stages["banks"]["summary"].items():
         rates = b["event_rate_per_group"]
@@ -146,6 +276,15 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict]) 
         k = method_key(e1, "cab", r)
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
                  f"{_ci(*_metric(e1, k, 'r_worst'))} |")
+    pos0 = _load(out / "e1_position0" / "results.json")
+    L += ["", "## Detection at chunk position 0 (BPT methods; the position-0 readout held over each stride-4 chunk)",
+          "", "| method | F1, deployed stream | F1, position 0 | False Completion, deployed "
+          "| False Completion, pos 0 |",
+          "|---|---|---|---|---|"]
+    for m in BPT_METHODS:
+        k = method_key(e1, m)
+        L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(pos0, k, 'f1'))} | "
+                 f"{_ci(*_metric(e1, k, 'false_completion'))} | {_ci(*_metric(pos0, k, 'false_completion'))} |")
     L += ["", "Full E1 table as written by evaluate.py: [e1/table.md](e1/table.md).", "",
           "## Controls (E1 from score files: constant score, each method's scores shuffled across episodes)", "",
           "| method | F1 | constant F1 | shuffled F1 | status |", "|---|---|---|---|---|"]
@@ -154,14 +293,26 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict]) 
     L += ["", "## E2 (Table 2): When x How on composites, learned control", "",
           "| export | How | switching | Composite-SR | SR_{2|1} | Premature | Overrun | episodes |",
           "|---|---|---|---|---|---|---|---|"]
-    for e in e2["entries"]:
-        ci = e.get("ci", {})
-        L.append(f"| {e['export']} | {'ON' if e.get('how') else 'OFF'} | {e['switching'].upper()} | "
-                 + " | ".join(_ci(e.get(k), ci.get(k)) for k in ("composite_sr", "sr2_given_1", "premature",
-                                                                  "overrun")) + f" | {e.get('n_episodes')} |")
-    L += ["", "E2 table as written by evaluate.py: [e2/table.md](e2/table.md).", "", "## Audit (the `cab` export)", ""]
+    L += _e2_rows(e2, ("composite_sr", "sr2_given_1", "premature", "overrun"))
+    L += ["", "E2 table as written by evaluate.py: [e2/table.md](e2/table.md).", "",
+          f"## E2 Single-SR, learned control, {stages['e2_single']['summary'].get('tasks')} single tasks", "",
+          "| export | How | switching | Single-SR | episodes |", "|---|---|---|---|---|"]
+    L += _e2_rows(_load(out / "e2_single" / "results.json"), ("single_sr",))
+    L += ["", "Per-task episodes: [e2_single/episodes.jsonl](e2_single/episodes.jsonl).", "",
+          "## E2 with scripted control (beyond the paper: the expert acts, each method's wrapper switches)", "",
+          "Under FS nothing reads the scores: the FS rows are the same expert episodes for every method.", "",
+          "| export | How | switching | Composite-SR | Premature | Overrun | Hit-in-window | episodes |",
+          "|---|---|---|---|---|---|---|---|"]
+    L += _e2_rows(_load(out / "e2_scripted" / "results.json"), ("composite_sr", "premature", "overrun", "hit"))
+    if preset is not None and preset.ablations:
+        L += ["", *ablation_section(out, preset)]
+    L += ["", "## Audit (the `cab` export, `cab/full` rule on the test bank)", ""]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
-    L += [f"- [{name}](audit/{name})" for name in plots]
+    cases = stages["audit"]["summary"].get("cases", {})
+    for case, episode in cases.items():
+        name = f"audit_{episode.replace('/', '_')}.png" if episode else None
+        L.append(f"- {case.replace('_', ' ')}: " + (f"[{episode}](audit/{name})" if name else
+                                                    "no such test episode under the frozen rule"))
     L += ["- reliability: [audit/reliability.png](audit/reliability.png) ([json](audit/reliability.json))", "",
           "## Claims (judged from the CIs: overlap = inconclusive)", ""]
     L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})" for c in verdicts]
@@ -172,3 +323,29 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict]) 
     os.replace(tmp, out / "report.md")
     return {"report": str(out / "report.md"), "claims": {c["claim"]: c["verdict"] for c in verdicts},
             "not_learned": [k for k, r in status.items() if r["status"] == "not learned"], "plots": plots}
+
+
+def publish(out: Path, dest: Path) -> list[Path]:
+    """Copy ``out/report.md`` to ``dest`` (e.g. docs/results/testbed.md) with every file it links to (plots,
+    tables, the configuration) under ``dest``'s stem folder, links rewritten; the copied paths."""
+    import re
+    import shutil
+
+    text = (out / "report.md").read_text()
+    folder = dest.with_suffix("")
+    links = sorted(set(re.findall(r"\]\(([^)#:]+)\)", text)))
+    copied = []
+    for link in links:
+        src = out / link
+        if not src.is_file():
+            raise FileNotFoundError(f"publish: {out / 'report.md'} links {link}, which does not exist")
+        target = folder / link
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, target)
+        copied.append(target)
+    text = re.sub(r"\]\(([^)#:]+)\)", lambda m: f"]({folder.name}/{m.group(1)})", text)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, dest)
+    return copied

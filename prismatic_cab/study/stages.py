@@ -1,0 +1,288 @@
+"""The study's stages up to the report (issue 11): each body returns its commands and a summary for its marker.
+
+Why one module of thin bodies: every stage is a call of a real entrypoint (``train.py``, ``export.py``,
+``build_bank.py``, ``evaluate.py``) with the preset's sizes, so what a stage did can be re-run by hand
+from its marker; the only logic here is choosing inputs (the selected setting, the audit episodes).
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS, SWEEP_METHOD, StudyPreset
+from prismatic_cab.study.runner import CONFIGS, PY, SCRIPTS, THREADS, StageError, listing, run_commands
+
+
+def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    rec, shards = out / "data" / "recordings", out / "data" / "shards"
+    c1 = [PY, str(SCRIPTS / "make_demo_data.py"), "--out", str(rec), "--episodes_per_task",
+          str(p.train_episodes_per_task), "--seed", str(p.data_seed), "--tasks", listing(p.tasks),
+          "--workers", str(p.workers), "--noise", str(p.train_noise)]
+    c2 = [PY, str(SCRIPTS / "build_shards.py"), "--input", str(rec), "--output", str(shards),
+          "--workers", str(p.workers), "--overwrite", "true"]
+    data = run_commands("data", out, [("recordings", c1)], 1)["recordings"]
+    built = run_commands("data", out, [("shards", c2)], 1)["shards"]
+    return [c1, c2], {"recordings": data, "shards": {k: built.get(k) for k in
+                                                     ("events", "segments_per_split", "events_per_group")}}
+
+
+def chosen_setting(out: Path, p: StudyPreset) -> tuple[str, tuple[str, ...]]:
+    """The select stage's winner (name, train.py overrides); every training of the study uses its overrides."""
+    path = out / "select" / "choice.json"
+    if not path.exists():
+        raise StageError(f"{path} is missing: the select stage must finish before the trainings")
+    name = json.loads(path.read_text())["setting"]
+    return name, dict(p.sweep)[name]
+
+
+def train_dir(out: Path, p: StudyPreset, method: str) -> Path:
+    """A method's run dir; the sweep method's is the winning select run (same data, steps, seed, overrides)."""
+    if method == SWEEP_METHOD:
+        return out / "select" / "train" / chosen_setting(out, p)[0]
+    return out / "train" / method
+
+
+def _train_cmd(p: StudyPreset, method: str, run_dir: Path, data_root: Path, overrides: tuple[str, ...]) -> list[str]:
+    head = [PY, str(SCRIPTS / "train.py")] if p.train_nproc == 1 else \
+        [PY, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={p.train_nproc}",
+         str(SCRIPTS / "train.py")]
+    resume = ["--resume", "true"] if (run_dir / "checkpoints" / "latest").exists() else ["--overwrite", "true"]
+    return [*head, "--config_path", str(CONFIGS / f"{method}.yaml"), "--data_root", str(data_root),
+            "--run_dir", str(run_dir), "--max_steps", str(p.max_steps), "--global_batch_size",
+            str(p.global_batch_size), "--per_device_batch_size", str(p.per_device_batch_size),
+            "--save_interval", str(p.save_interval), "--log_interval", str(max(1, p.max_steps // 30)),
+            "--data.num_workers", str(p.loader_workers), *overrides, *resume]
+
+
+def _train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, Path, tuple[str, ...]]]) -> dict:
+    """Train ``(name, method, run_dir, overrides)`` runs not yet marked done; each run's summary by name."""
+    todo = [(name, _train_cmd(p, method, run_dir, out / "data" / "shards", overrides))
+            for name, method, run_dir, overrides in runs if not (run_dir / ".done").exists()]
+    by_name = {name: run_dir for name, _, run_dir, _ in runs}
+
+    def mark(name: str, summary: dict) -> None:
+        (by_name[name] / ".done").write_text(json.dumps({"summary": summary}))
+    if todo:
+        run_commands(stage, out, todo, p.parallel, on_done=mark)
+    results = {}
+    for name, _, run_dir, _ in runs:
+        summary = json.loads((run_dir / ".done").read_text())["summary"]
+        last = summary.get("last", {})
+        results[name] = {"run_dir": str(run_dir), "step": summary.get("step"), "loss": last.get("loss"),
+                         "samples_per_s": last.get("samples_per_s"), "bpt_accuracy": last.get("bpt_accuracy"),
+                         "wall_seconds": summary.get("wall_seconds"), "metrics": str(run_dir / "metrics.jsonl")}
+    return {"commands": [c for _, c in todo], "runs": results}
+
+
+def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """Sweep ``p.sweep`` on the sweep method, pick the best by held-out dev E1 F1 (the test banks are unseen).
+
+    Two selection banks of noised experts come from the dev split with their own base seeds (1 and 2;
+    the study's dev bank is seed 0): the rule is calibrated on bank 1 and F1 measured on bank 2.
+    """
+    sel = out / "select"
+    trained = _train_all("select", out, p, [(name, SWEEP_METHOD, sel / "train" / name, args)
+                                            for name, args in p.sweep])
+    names = [name for name, _ in p.sweep]
+    exports = [(name, [PY, str(SCRIPTS / "export.py"), "--checkpoint",
+                       str(sel / "train" / name / "checkpoints" / "latest"), "--out", str(sel / "exports" / name)])
+               for name in names if not (sel / "exports" / name / "model.safetensors").exists()]
+    run_commands("select", out, exports, p.parallel)
+    banks = [(f"bank_{k}", [PY, str(SCRIPTS / "build_bank.py"), "--out", str(sel / f"bank_{k}"), "--split", "dev",
+                            "--episodes_per_task", str(p.select_bank_episodes_per_task), "--tasks", listing(p.tasks),
+                            "--behaviour", listing(p.bank_experts), "--workers", str(p.workers), "--seed", str(k),
+                            "--horizon", str(p.bank_horizon)]) for k in (1, 2)]
+    run_commands("select", out, banks, 1)
+    e1 = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(sel / "bank_1"),
+          "--test_bank", str(sel / "bank_2"), "--exports", listing(str(sel / "exports" / n) for n in names),
+          "--names", listing(names), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),
+          "--out", str(sel / "e1"), "--recalibrate", "true", *THREADS]
+    run_commands("select", out, [("e1", e1)], 1)
+    rows = json.loads((sel / "e1" / "results.json").read_text())["methods"]
+    f1 = {n: {"f1": rows[f"{n}/full"]["test"]["f1"], "ci": rows[f"{n}/full"].get("ci", {}).get("f1"),
+              "dev_f1": rows[f"{n}/full"].get("dev", {}).get("f1")} for n in names}
+    best = max(names, key=lambda n: (f1[n]["f1"] if f1[n]["f1"] is not None else -1.0, -names.index(n)))
+    choice = {"setting": best, "overrides": list(dict(p.sweep)[best]), "method": SWEEP_METHOD,
+              "by": "E1 F1 of the full readout on selection bank 2 (dev split), rule calibrated on bank 1",
+              "f1": f1, "training": trained["runs"]}
+    tmp = sel / "choice.json.tmp"
+    tmp.write_text(json.dumps(choice, indent=1))
+    tmp.replace(sel / "choice.json")
+    return [*trained["commands"], *(c for _, c in exports), *(c for _, c in banks), e1], choice
+
+
+def stage_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    name, overrides = chosen_setting(out, p)
+    trained = _train_all("train", out, p, [(m, m, train_dir(out, p, m), overrides) for m in METHODS])
+    return trained["commands"], {"setting": name, "overrides": list(overrides), **trained["runs"]}
+
+
+def stage_exports(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    cmds = [(m, [PY, str(SCRIPTS / "export.py"), "--checkpoint", str(train_dir(out, p, m) / "checkpoints" / "latest"),
+                 "--out", str(out / "exports" / m)]) for m in METHODS]
+    res = run_commands("exports", out, cmds, p.parallel)
+    return [c for _, c in cmds], {m: {"step": r.get("step"), "num_parameters": r.get("num_parameters")}
+                                  for m, r in res.items()}
+
+
+def behaviours(out: Path, p: StudyPreset) -> list[str]:
+    return [*p.bank_experts, *[f"export:{out / 'exports' / m}" for m in METHODS]]
+
+
+def stage_banks(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    workers = max(1, p.workers // 2) if p.parallel > 1 else p.workers
+    cmds = [(split, [PY, str(SCRIPTS / "build_bank.py"), "--out", str(out / "banks" / split), "--split", split,
+                     "--episodes_per_task", str(p.bank_episodes_per_task), "--tasks", listing(p.tasks),
+                     "--behaviour", listing(behaviours(out, p)), "--workers", str(workers), "--seed", "0",
+                     "--horizon", str(p.bank_horizon)]) for split in ("dev", "test")]
+    res = run_commands("banks", out, cmds, min(2, p.parallel))
+    groups = sorted({t.split(":")[0] for t in p.tasks})
+    summary = {split: {"episodes": r["episodes"],
+                       "event_rate_per_group": {g: r["event_rates"][g] for g in groups if g in r["event_rates"]}}
+               for split, r in res.items()}
+    return [c for _, c in cmds], summary
+
+
+def stage_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(out / "banks" / "dev"),
+           "--test_bank", str(out / "banks" / "test"),
+           "--exports", listing(str(out / "exports" / m) for m in METHODS), "--names", listing(METHODS),
+           "--readouts", listing(E1_READOUTS), "--bootstrap", str(p.bootstrap), "--out", str(out / "e1"),
+           "--recalibrate", "true", *THREADS]
+    res = run_commands("e1", out, [("e1", cmd)], 1)["e1"]
+    return [cmd], {"table": str(out / "e1" / "table.md"), "f1": res.get("methods"), "speed": res.get("speed")}
+
+
+def stage_e1_position0(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """E1 of the BPT methods from chunk position 0 only (held over each stride-4 chunk): what the boundary
+    readout gets from frames and instruction alone, apart from copying the phase forward within a chunk."""
+    cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(out / "banks" / "dev"),
+           "--test_bank", str(out / "banks" / "test"),
+           "--exports", listing(str(out / "exports" / m) for m in BPT_METHODS), "--names", listing(BPT_METHODS),
+           "--readouts", "[full]", "--first_position", "true", "--bootstrap", str(p.bootstrap),
+           "--out", str(out / "e1_position0"), "--recalibrate", "true", *THREADS]
+    res = run_commands("e1_position0", out, [("e1_position0", cmd)], 1)["e1_position0"]
+    return [cmd], {"results": str(out / "e1_position0" / "results.json"), "f1": res.get("methods")}
+
+
+def write_control_scores(src: Path, dst: Path, seed: int) -> dict:
+    """``src`` score lines plus ``control/constant`` and ``<method>/shuffled`` (scores permuted across episodes)."""
+    rows = [json.loads(line) for line in src.read_text().splitlines() if line.strip()]
+    by_method: dict[str, list[dict]] = {}
+    for r in rows:
+        by_method.setdefault(r["method"], []).append(r)
+    out_rows = list(rows)
+    first = next(iter(by_method.values()))
+    out_rows += [{**r, "method": "control/constant", "scores": [1.0] * len(r["scores"])} for r in first]
+    rng = random.Random(seed)
+    for method, mrows in by_method.items():
+        order = list(range(len(mrows)))
+        rng.shuffle(order)
+        for r, j in zip(mrows, order):
+            donor = mrows[j]["scores"]
+            n = len(r["scores"])
+            scores = (donor + [donor[-1]] * n)[:n] if donor else [0.0] * n   # episodes may differ in length
+            out_rows.append({**r, "method": f"{method}/shuffled", "scores": scores})
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_text("".join(json.dumps(r) + "\n" for r in out_rows))
+    return {"methods": len(by_method), "controls": len(by_method) + 1}
+
+
+def stage_e1_controls(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    ctrl = out / "e1_controls"
+    info = {split: write_control_scores(out / "e1" / f"scores_{split}.jsonl", ctrl / f"scores_{split}.jsonl",
+                                        seed=1 if split == "dev" else 2) for split in ("dev", "test")}
+    cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_scores", str(ctrl / "scores_dev.jsonl"),
+           "--test_scores", str(ctrl / "scores_test.jsonl"), "--bootstrap", str(p.bootstrap),
+           "--out", str(ctrl / "eval"), "--recalibrate", "true", *THREADS]
+    run_commands("e1_controls", out, [("e1_controls", cmd)], 1)
+    return [cmd], {"results": str(ctrl / "eval" / "results.json"), "score_files": info}
+
+
+def _e2_cmd(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], tasks: list[str], episodes: int,
+            switching: str, extra: tuple[str, ...] = ()) -> list[str]:
+    calibration = ["--calibration", str(out / "e1" / "calibration.json")] if "cd" in switching else []
+    return [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e2",
+            "--exports", listing(str(out / "exports" / m) for m in methods), "--names", listing(methods),
+            *calibration, "--switching", switching,
+            "--tasks", listing(tasks), "--episodes_per_task", str(episodes), "--videos_per_task", "0",
+            "--bootstrap", str(p.bootstrap), "--horizon", str(p.e2_horizon), "--out", str(out / folder),
+            *extra, *THREADS]
+
+
+def stage_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """Learned control on composites: When (FS / CD) x How (CaB-When = OFF, CaB = ON), the paper's Table 2."""
+    cmd = _e2_cmd(out, p, "e2", BPT_METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]")
+    res = run_commands("e2", out, [("e2", cmd)], 1)["e2"]
+    return [cmd], {"table": str(out / "e2" / "table.md"), "episodes": res.get("episodes"), "speed": res.get("speed")}
+
+
+def stage_e2_single(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """Learned control, Single-SR of every method over the single tasks (all 32 unless the preset names some)."""
+    from prismatic_cab.data.tasks import TASKS  # the registry only (no torch)
+
+    singles = list(p.e2_single_tasks) or sorted(t for t, task in TASKS.items() if task.single)
+    cmd = _e2_cmd(out, p, "e2_single", METHODS, singles, p.e2_single_episodes_per_task, "[fs]",
+                  ("--batch_size", "32"))   # one policy call steps 32 episodes: the tiny model's cost is per call
+    res = run_commands("e2_single", out, [("e2_single", cmd)], 1)["e2_single"]
+    return [cmd], {"tasks": len(singles), "episodes": res.get("episodes"), "speed": res.get("speed")}
+
+
+def stage_e2_scripted(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """Scripted control (beyond the paper): the expert acts, each method's calibrated wrapper switches."""
+    cmd = _e2_cmd(out, p, "e2_scripted", METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]",
+                  ("--control", "scripted", "--expert_noise", str(p.scripted_noise)))
+    res = run_commands("e2_scripted", out, [("e2_scripted", cmd)], 1)["e2_scripted"]
+    return [cmd], {"episodes": res.get("episodes"), "speed": res.get("speed")}
+
+
+AUDIT_CASES = ("success", "false_trigger", "late_trigger")
+
+
+def pick_audit_episodes(scores_path: Path, calibration_path: Path, method: str) -> dict[str, str | None]:
+    """One test episode per audit case for ``method``'s frozen rule (first in bank order; None if none).
+
+    success: the first Complete(t) lands within Delta of t*; false trigger: it fires in a no-event
+    episode or before t* - Delta; late trigger: it fires after t* + Delta (else: an event it misses).
+    """
+    from prismatic_cab.eval.calibration import CalibrationFile
+    from prismatic_cab.eval.scores_io import read_scores
+    from prismatic_cab.eval.switching import first_trigger
+
+    calib = CalibrationFile.load(calibration_path)
+    rule, delta = calib.entry(method).rule, calib.delta
+    picked: dict[str, str | None] = {case: None for case in AUDIT_CASES}
+    missed = None
+    for rec in read_scores(scores_path):
+        if rec.method != method:
+            continue
+        t = first_trigger(rec.scores, rule)
+        if rec.t_star is None:
+            case = "false_trigger" if t is not None else None
+        elif t is None:
+            case, missed = None, missed or rec.episode
+        else:
+            case = "success" if abs(t - rec.t_star) <= delta else \
+                "false_trigger" if t < rec.t_star - delta else "late_trigger"
+        if case is not None and picked[case] is None:
+            picked[case] = rec.episode
+    if picked["late_trigger"] is None:
+        picked["late_trigger"] = missed   # no late trigger at all: show an event the rule misses
+    return picked
+
+
+def stage_audit(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    picked = pick_audit_episodes(out / "e1" / "scores_test.jsonl", out / "e1" / "calibration.json", "cab/full")
+    chosen = [e for e in picked.values() if e is not None]
+    cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "audit", "--export", str(out / "exports" / "cab"),
+           "--names", "[cab]", "--bank", str(out / "banks" / "test"),
+           "--calibration", str(out / "e1" / "calibration.json"), "--out", str(out / "audit"), *THREADS]
+    if chosen:
+        cmd += ["--episodes", listing(dict.fromkeys(chosen))]
+    res = run_commands("audit", out, [("audit", cmd)], 1)["audit"]
+    return [cmd], {"plots": res.get("plots"), "cases": picked, "reliability": str(out / "audit" / "reliability.png"),
+                   "ece": res.get("ece")}
+
+

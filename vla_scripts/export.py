@@ -1,6 +1,8 @@
 """Export a training checkpoint's trainable modules for evaluation (offline, CPU, no process group).
 
     python vla_scripts/export.py --checkpoint runs/demo/train/checkpoints/latest --out runs/demo/export
+
+``--checkpoint`` may be an fsspec URL (a run dir on ``s3://``/``gs://``); ``--out`` is a local folder.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from prismatic_cab.util.cli import run_cli
 
 @dataclass
 class ExportConfig:
-    checkpoint: str = ""                 # a checkpoint folder (step-NNNNNN) or its run's checkpoints/latest
+    checkpoint: str = ""                 # a checkpoint folder (step-NNNNNN) or its run's checkpoints/latest (or URL)
     out: str = ""                        # export folder (model.safetensors, config.json, manifest.json)
 
     def __post_init__(self) -> None:

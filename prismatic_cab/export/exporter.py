@@ -8,12 +8,13 @@ which decides the frozen base, and a copy of the model config) is written last.
 
 The checkpoint is verified against its ``checksums.json`` before it is read, a shard DCP cannot
 read is one ``CheckpointError`` line (DCP's ``CheckpointException`` is a ``BaseException``), and
-non-finite weights are refused rather than exported.
+non-finite weights are refused rather than exported. The checkpoint (and the training data's
+manifest) may be an fsspec URL, e.g. a run dir on ``s3://`` (``training/location.py``); the
+export itself is written to a local folder.
 """
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from torch.distributed.checkpoint import CheckpointException
 
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.data.preprocess import FramePreprocessing
+from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.export.format import EXPORT_FORMAT, sha256_file
 from prismatic_cab.models import get_policy
 from prismatic_cab.training.checkpoint import (
@@ -36,17 +38,18 @@ from prismatic_cab.training.checkpoint import (
     validate_checkpoint,
     verify_checkpoint,
 )
+from prismatic_cab.training.location import Location
 from prismatic_cab.util.io import atomic_write_json
 
 
 def training_preprocessing(cfg: TrainConfig) -> FramePreprocessing:
     """The frame preprocessing the run trained on (from its shard manifest), so evaluation repeats it."""
-    root = Path(cfg.shard_root)
-    manifest = root / "manifest.json"
-    if not manifest.is_file():
+    root = ShardFolder(cfg.shard_root)
+    manifest = root.path("manifest.json")
+    if not root.exists("manifest.json"):
         raise FileNotFoundError(f"{manifest}: the training data's manifest is needed to record its frame "
                                 "preprocessing in the export (frame size, JPEG quality)")
-    return FramePreprocessing.from_manifest(json.loads(manifest.read_text()), str(manifest))
+    return FramePreprocessing.from_manifest(root.read_json("manifest.json"), manifest)
 
 
 def trainable_state(policy) -> dict[str, torch.Tensor]:
@@ -54,8 +57,8 @@ def trainable_state(policy) -> dict[str, torch.Tensor]:
     return {k: v for k, v in policy.state_dict().items() if k in names}
 
 
-def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
-    checkpoint, out = Path(checkpoint), Path(out)
+def export_checkpoint(checkpoint: str | Path | Location, out: str | Path) -> dict:
+    checkpoint, out = Location(checkpoint, "checkpoint"), Path(out)
     if checkpoint.name == "latest" and checkpoint.is_file():
         checkpoint = resolve_latest(checkpoint)
     validate_checkpoint(checkpoint)
@@ -67,14 +70,15 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path) -> dict:
     try:
         with warnings.catch_warnings():  # "no process group: loading in a single process" is the point here
             warnings.simplefilter("ignore", UserWarning)
-            dcp.load(state, checkpoint_id=str(checkpoint), no_dist=True, planner=SafeLoadPlanner())
+            dcp.load(state, checkpoint_id=str(checkpoint), no_dist=True, planner=SafeLoadPlanner(),
+                     **checkpoint.dcp_reader())
     except (Exception, CheckpointException) as err:  # CheckpointException is a BaseException
         raise CheckpointError(f"{checkpoint}: cannot be read ({one_line(err)})") from None
     bad = [k for k, v in state["model"].items() if not torch.isfinite(v).all()]
     if bad:
         raise CheckpointError(f"{checkpoint}: non-finite values in {', '.join(bad[:3])}; not exported")
     return write_export(policy, state["model"], training_preprocessing(cfg), out,
-                        {"source_checkpoint": str(checkpoint.resolve()), "step": train_state["step"]})
+                        {"source_checkpoint": checkpoint.resolve(), "step": train_state["step"]})
 
 
 def write_export(policy, trained: dict[str, torch.Tensor], preprocessing: FramePreprocessing, out: str | Path,

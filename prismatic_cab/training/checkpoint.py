@@ -8,6 +8,13 @@ goes to ``step-NNNNNN.tmp``; only when every rank has finished does rank 0 write
 rename the folder and update ``latest``, then prune to the last N. A run killed mid-save leaves a
 ``.tmp`` folder that is never read, so resume falls back to the previous complete checkpoint.
 
+A run dir given as an fsspec URL (``location.py``) has no atomic rename (on S3/GCS a rename copies
+every object): there the save writes ``step-NNNNNN/`` in place (after deleting a partial one),
+then ``checksums.json``, then ``COMPLETE``, and writing ``latest`` -- one PUT -- is the commit. A
+run killed mid-save leaves a step folder without ``COMPLETE``/``checksums.json`` that ``latest``
+does not name and that ``validate_checkpoint`` refuses if asked for by name. DCP reads and
+writes it through ``FsspecReader``/``FsspecWriter``; local folders keep ``FileSystemWriter``.
+
 Every failure is one line naming the checkpoint: missing, partial, corrupted (checksums),
 mismatched (model config, optimizer), unreadable (DCP's ``CheckpointException`` is a
 ``BaseException`` and is caught by name), and a save that runs out of disk space says how much
@@ -37,8 +44,8 @@ from torch.distributed.checkpoint.state_dict import (
 
 from prismatic_cab.overwatch import get_overwatch
 from prismatic_cab.training.checksums import ChecksumError, describe, files_written_by, verify_share, write_checksums
+from prismatic_cab.training.location import Location
 from prismatic_cab.training.nonfinite import NonFiniteError, nonfinite_state
-from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 COMPLETE = "COMPLETE"
 STEP_NAME = re.compile(r"step-\d{6}")
@@ -112,8 +119,13 @@ def _mb(n: int) -> str:
     return f"{n / _MB:.1f}"
 
 
-def folder_bytes(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.is_dir() else 0
+def folder_bytes(path: Location | Path) -> int:
+    return Location(path).tree_bytes()
+
+
+def free_bytes(root: Location) -> int | None:
+    """Free space where a local run dir lives; None on an object store (there is no such number)."""
+    return shutil.disk_usage(root.local).free if root.local is not None else None
 
 
 def _collective(value):
@@ -126,8 +138,8 @@ def _collective(value):
 
 
 class CheckpointManager:
-    def __init__(self, run_dir: str | Path, rank: int, keep_last: int = 2) -> None:
-        self.root = Path(run_dir) / "checkpoints"
+    def __init__(self, run_dir: str | Path | Location, rank: int, keep_last: int = 2) -> None:
+        self.root = Location(run_dir) / "checkpoints"
         self.rank, self.keep_last = rank, keep_last
 
     # --- save ------------------------------------------------------------------------------------
@@ -138,34 +150,38 @@ class CheckpointManager:
         name = pointer.read_text().strip()
         return folder_bytes(self.root / name) if STEP_NAME.fullmatch(name) else None
 
-    def save(self, step: int, model, optimizer, stateful: dict, train_state: dict) -> Path:
-        """Write checkpoint ``step`` (collective). Raises ``CheckpointError``/``NonFiniteError``; ``latest`` stays."""
+    def save(self, step: int, model, optimizer, stateful: dict, train_state: dict) -> Location:
+        """Write checkpoint ``step`` (collective). Raises ``CheckpointError``/``NonFiniteError``; ``latest`` stays.
+
+        Locally into ``step-NNNNNN.tmp``, renamed when complete; on a URL into ``step-NNNNNN`` itself (no
+        atomic rename there): either way ``latest`` is written last and only for a complete folder."""
         bad = nonfinite_state(model, optimizer)
         if bad:
             raise NonFiniteError(f"step {step}: non-finite values in {', '.join(bad[:3])}"
                                  f"{' and more' if len(bad) > 3 else ''}; checkpoint not written")
         final = self.root / step_dir_name(step)
-        tmp = final.with_name(final.name + ".tmp")
+        tmp = final.with_name(final.name + ".tmp") if self.root.renames_atomically else final
         last = None
         if self.rank == 0:
             last = self._last_size()
-            self.root.mkdir(parents=True, exist_ok=True)
-            free = shutil.disk_usage(self.root).free
-            if last is not None and free < last:
+            self.root.mkdir()
+            free = free_bytes(self.root)
+            if last is not None and free is not None and free < last:
                 log.warning(f"{self.root}: {_mb(free)} MB free, less than the last checkpoint's {_mb(last)} MB: "
                             f"saving step {step} may run out of space")
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp.mkdir(parents=True)
+            tmp.rm(ignore_errors=True)
+            tmp.mkdir(exist_ok=False)
         if dist.is_initialized():
             dist.barrier()
         error, files = None, {}
         try:
             state = {"model": get_model_state_dict(model, options=_MODEL_OPTIONS),
                      "optim": get_optimizer_state_dict(model, optimizer), **stateful}
-            dcp.save(state, checkpoint_id=str(tmp))
-            torch.save(rng_state(), tmp / f"rng-rank{self.rank}.pt")
+            dcp.save(state, checkpoint_id=str(tmp), **tmp.dcp_writer())
+            with (tmp / f"rng-rank{self.rank}.pt").target("wb") as target:
+                torch.save(rng_state(), target)
             if self.rank == 0:
-                atomic_write_json(tmp / "train_state.json", train_state)
+                (tmp / "train_state.json").write_json(train_state)
             files = describe(files_written_by(tmp, self.rank))
         except (Exception, CheckpointException) as err:  # CheckpointException is a BaseException
             error = (one_line(err), _no_space(err))
@@ -176,16 +192,16 @@ class CheckpointManager:
             try:
                 if not errors:
                     write_checksums(tmp, {k: v for _, f in results for k, v in f.items()})
-                    atomic_write_text(tmp / COMPLETE, f"{step}\n")
-                    if final.exists():
-                        shutil.rmtree(final)
-                    tmp.rename(final)
-                    atomic_write_text(self.root / "latest", final.name + "\n")
+                    (tmp / COMPLETE).write_text(f"{step}\n")
+                    if tmp != final:
+                        final.rm()
+                        tmp.rename(final)
+                    (self.root / "latest").write_text(final.name + "\n")  # the commit
                     self._prune()
             except OSError as err:
                 errors = [(one_line(err), _no_space(err))]
             if errors:
-                shutil.rmtree(tmp, ignore_errors=True)
+                tmp.rm(ignore_errors=True)
                 message = self._save_error(step, errors)
         message = _collective(message)[0]  # rank 0's verdict, on every rank
         if message is not None:
@@ -195,20 +211,20 @@ class CheckpointManager:
     def _save_error(self, step: int, errors: list[tuple[str, bool]]) -> str:
         where = self.root.parent
         if any(full for _, full in errors):
-            free = shutil.disk_usage(self.root).free if self.root.exists() else 0
+            free = free_bytes(self.root) if self.root.exists() else 0
             last = self._last_size()
             took = f"the last checkpoint took {_mb(last)} MB" if last is not None else "no earlier checkpoint"
-            return (f"checkpoint step {step} could not be written to {where}: no space left ({_mb(free)} MB free, "
-                    f"{took})")
+            space = f"{_mb(free)} MB free" if free is not None else "an object store: free space unknown"
+            return f"checkpoint step {step} could not be written to {where}: no space left ({space}, {took})"
         return f"checkpoint step {step} could not be written to {where}: {errors[0][0]}"
 
     def _prune(self) -> None:
-        done = sorted(p for p in self.root.glob("step-*") if p.is_dir() and (p / COMPLETE).exists())
+        done = [p for p in self.root.glob("step-*") if p.is_dir() and (p / COMPLETE).exists()]
         for old in done[: max(0, len(done) - self.keep_last)]:
-            shutil.rmtree(old, ignore_errors=True)
+            old.rm(ignore_errors=True)
 
     # --- load ------------------------------------------------------------------------------------
-    def latest(self) -> Path:
+    def latest(self) -> Location:
         pointer = self.root / "latest"
         if not pointer.is_file():
             raise CheckpointError(f"--resume: no complete checkpoint in {self.root} (missing {pointer})")
@@ -216,17 +232,18 @@ class CheckpointManager:
         validate_checkpoint(path)
         return path
 
-    def load(self, path: Path, model, optimizer, stateful: dict, world_size: int) -> dict:
+    def load(self, path: Location, model, optimizer, stateful: dict, world_size: int) -> dict:
         """Verify, then restore model/optimizer shards, the ``Stateful`` objects and this rank's RNG (collective).
 
         Returns ``train_state.json``."""
+        path = Location(path, "checkpoint")
         validate_checkpoint(path)
         verify_checkpoint(path, self.rank, world_size)
         train_state = read_train_state(path)
         state = {"model": get_model_state_dict(model, options=_MODEL_OPTIONS),
                  "optim": get_optimizer_state_dict(model, optimizer), **stateful}
         try:
-            dcp.load(state, checkpoint_id=str(path), planner=SafeLoadPlanner())
+            dcp.load(state, checkpoint_id=str(path), planner=SafeLoadPlanner(), **path.dcp_reader())
         except (Exception, CheckpointException) as err:  # shape/key mismatches and unreadable shards surface here
             raise CheckpointError(f"{path}: cannot be loaded into this model/optimizer ({one_line(err)})") from None
         result = set_model_state_dict(model, state["model"], options=_LOAD_OPTIONS)
@@ -241,7 +258,8 @@ class CheckpointManager:
             if not rng_file.is_file():
                 raise CheckpointError(f"{rng_file}: missing (rank {self.rank} of the {saved_world} that saved it); "
                                       f"resuming without it would not be exact")
-            rng = torch.load(rng_file, weights_only=True)
+            with rng_file.target("rb") as source:
+                rng = torch.load(source, weights_only=True)
             torch.set_rng_state(rng["cpu"])
             if "cuda" in rng and torch.cuda.is_available():
                 torch.cuda.set_rng_state(rng["cuda"])
@@ -251,8 +269,9 @@ class CheckpointManager:
         return train_state
 
 
-def resolve_latest(pointer: Path) -> Path:
+def resolve_latest(pointer: Location | Path) -> Location:
     """``checkpoints/latest`` -> the step folder it names, which must be a ``step-NNNNNN`` of the same run."""
+    pointer = Location(pointer, "checkpoint")
     name = pointer.read_text().strip()
     if not STEP_NAME.fullmatch(name):
         raise CheckpointError(f"{pointer}: expected the name of a step folder of this run (e.g. step-000002), "
@@ -260,7 +279,7 @@ def resolve_latest(pointer: Path) -> Path:
     return pointer.parent / name
 
 
-def verify_checkpoint(path: Path, rank: int = 0, world_size: int = 1) -> None:
+def verify_checkpoint(path: Location | Path, rank: int = 0, world_size: int = 1) -> None:
     """Check every file against ``checksums.json``; a collective when ``world_size`` > 1 (files split by rank)."""
     try:
         problem = verify_share(path, rank, world_size)
@@ -271,12 +290,12 @@ def verify_checkpoint(path: Path, rank: int = 0, world_size: int = 1) -> None:
         raise CheckpointError(f"corrupt checkpoint: {problems[0]}")
 
 
-def read_train_state(path: Path) -> dict:
-    file = path / "train_state.json"
+def read_train_state(path: Location | Path) -> dict:
+    file = Location(path, "checkpoint") / "train_state.json"
     try:
         state = json.loads(file.read_text())
     except OSError as err:
-        raise CheckpointError(f"{file}: cannot be read ({err.strerror})") from None
+        raise CheckpointError(f"{file}: cannot be read ({err.strerror or type(err).__name__})") from None
     except ValueError as err:
         raise CheckpointError(f"{file}: not valid JSON ({err}); the file is truncated or damaged") from None
     if not isinstance(state, dict) or not {"step", "world_size", "config"} <= set(state):
@@ -284,7 +303,8 @@ def read_train_state(path: Path) -> dict:
     return state
 
 
-def validate_checkpoint(path: Path) -> None:
+def validate_checkpoint(path: Location | Path) -> None:
+    path = Location(path, "checkpoint")
     if not path.is_dir():
         raise CheckpointError(f"checkpoint not found: {path}")
     missing = [n for n in (COMPLETE, "train_state.json", ".metadata", "checksums.json") if not (path / n).is_file()]
@@ -292,7 +312,7 @@ def validate_checkpoint(path: Path) -> None:
         raise CheckpointError(f"{path}: incomplete checkpoint (missing {', '.join(missing)})")
 
 
-def check_compatible(saved: dict, current: dict, path: Path) -> None:
+def check_compatible(saved: dict, current: dict, path: Location | Path) -> None:
     """Refuse a checkpoint written for another model config or optimizer, naming the first differing field."""
     for section in ("model", "optimizer_type"):
         a, b = saved.get(section), current.get(section)

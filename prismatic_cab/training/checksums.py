@@ -8,7 +8,8 @@ the files round-robin over the ranks that resume (all files when one process exp
 
 SHA-256 from ``hashlib`` (OpenSSL): no extra dependency, and on CPUs with SHA extensions (SHA-NI:
 recent Xeons and EPYCs, this lab's CPU) 2.2x faster than ``hashlib.blake2b`` -- measured here on a
-3 GiB file, 880 vs 400 MiB per CPU-second (README, "What is refused and why").
+3 GiB file, 880 vs 400 MiB per CPU-second (README, "What is refused and why"). Folders and files are
+``Location``s (a local path or an fsspec URL, ``location.py``); plain ``Path``s are accepted too.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+
+from prismatic_cab.training.location import Location
 
 CHECKSUMS = "checksums.json"
 ALGORITHM = "sha256"
@@ -26,35 +29,35 @@ class ChecksumError(ValueError):
     pass
 
 
-def hash_file(path: Path) -> str:
+def hash_file(path: Location | Path) -> str:
     h = hashlib.sha256()
     buf = bytearray(_BLOCK)
     view = memoryview(buf)
-    with open(path, "rb", buffering=0) as f:
+    with Location(path).open_binary() as f:
         while n := f.readinto(buf):
             h.update(view[:n])
     return h.hexdigest()
 
 
-def files_written_by(folder: Path, rank: int) -> list[Path]:
+def files_written_by(folder: Location | Path, rank: int) -> list[Location]:
     """The files of a checkpoint folder that rank ``rank`` wrote (DCP names shards ``__<rank>_<i>.distcp``)."""
-    mine = sorted(folder.glob(f"__{rank}_*.distcp")) + [folder / f"rng-rank{rank}.pt"]
+    folder = Location(folder)
+    mine = folder.glob(f"__{rank}_*.distcp") + [folder / f"rng-rank{rank}.pt"]
     if rank == 0:
         mine += [folder / ".metadata", folder / "train_state.json"]
     return [p for p in mine if p.is_file()]
 
 
-def describe(paths: list[Path]) -> dict[str, dict]:
-    return {p.name: {"size": p.stat().st_size, ALGORITHM: hash_file(p)} for p in paths}
+def describe(paths: list[Location | Path]) -> dict[str, dict]:
+    return {p.name: {"size": Location(p).size(), ALGORITHM: hash_file(p)} for p in paths}
 
 
-def write_checksums(folder: Path, files: dict[str, dict]) -> None:
-    from prismatic_cab.util.io import atomic_write_json
-
-    atomic_write_json(folder / CHECKSUMS, {"algorithm": ALGORITHM, "files": dict(sorted(files.items()))})
+def write_checksums(folder: Location | Path, files: dict[str, dict]) -> None:
+    (Location(folder) / CHECKSUMS).write_json({"algorithm": ALGORITHM, "files": dict(sorted(files.items()))})
 
 
-def read_checksums(folder: Path) -> dict[str, dict]:
+def read_checksums(folder: Location | Path) -> dict[str, dict]:
+    folder = Location(folder)
     path = folder / CHECKSUMS
     if not path.is_file():
         raise ChecksumError(f"{folder}: no {CHECKSUMS} (written by an older version, or not a complete checkpoint)")
@@ -68,13 +71,13 @@ def read_checksums(folder: Path) -> dict[str, dict]:
     return files
 
 
-def verify_files(folder: Path, names: list[str], files: dict[str, dict]) -> str | None:
+def verify_files(folder: Location | Path, names: list[str], files: dict[str, dict]) -> str | None:
     """First problem among ``names`` (listed in ``files``), as one line, or None if all match."""
     for name in names:
-        path, want = folder / name, files[name]
+        path, want = Location(folder) / name, files[name]
         if not path.is_file():
             return f"{path}: missing (listed in {CHECKSUMS})"
-        size = path.stat().st_size
+        size = path.size()
         if size != want["size"]:
             return f"{path}: {size} bytes, {want['size']} when saved (truncated or replaced)"
         if hash_file(path) != want[ALGORITHM]:
@@ -82,7 +85,7 @@ def verify_files(folder: Path, names: list[str], files: dict[str, dict]) -> str 
     return None
 
 
-def verify_share(folder: Path, rank: int, world_size: int) -> str | None:
+def verify_share(folder: Location | Path, rank: int, world_size: int) -> str | None:
     """Verify this rank's round-robin share of the folder's files (all of them with ``world_size`` 1)."""
     files = read_checksums(folder)
     names = sorted(files)

@@ -8,6 +8,10 @@ the process dies, also on NFS where Linux emulates it with POSIX locks) and writ
 on a clean release, so a non-empty lock file whose flock is free is a stale lock of a dead process:
 it is taken over with a warning. A fresh start (no ``--resume``) in a folder that holds anything
 else is refused unless ``--overwrite true``, which deletes this stack's own files there.
+
+A run dir given as an fsspec URL (``s3://``, ``gs://``, ``memory://``; ``location.py``) has no
+flock: there rank 0 holds a lease with a heartbeat instead (``lease.py``), with the same
+refusal line and the same stale takeover warning; ``open_run_dir_lock`` picks the kind.
 """
 
 from __future__ import annotations
@@ -15,14 +19,16 @@ from __future__ import annotations
 import fcntl
 import json
 import os
-import shutil
 import socket
 import time
 from pathlib import Path
 
 import torch.distributed as dist
 
+from prismatic_cab.training.location import Location, LocationError
+
 LOCK_NAME = ".lock"
+LEASE_NAME = ".lease"  # the lock of a run dir on an object store (lease.py)
 #: what a run writes into its run dir, and so what ``--overwrite true`` deletes (nothing else is touched).
 RUN_ARTIFACTS = ("checkpoints", "metrics.jsonl", "config.yaml", "config.json", "wandb")
 
@@ -31,7 +37,7 @@ class RunDirError(ValueError):
     pass
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -44,8 +50,8 @@ def _pid_alive(pid: int) -> bool:
 class RunDirLock:
     """``fcntl.flock`` on ``run_dir/.lock`` with a json holder record; ``acquire`` raises ``RunDirError`` if held."""
 
-    def __init__(self, run_dir: str | Path) -> None:
-        self.run_dir = Path(run_dir)
+    def __init__(self, run_dir: str | Path | Location) -> None:
+        self.run_dir = Path(run_dir.local if isinstance(run_dir, Location) else run_dir)
         self.path = self.run_dir / LOCK_NAME
         self._fd: int | None = None
         self.stale_holder: dict | None = None  # the dead holder taken over, if any
@@ -79,7 +85,7 @@ class RunDirLock:
         previous = self._read(fd)
         host = socket.gethostname()
         if previous and previous.get("host") == host and isinstance(previous.get("pid"), int) \
-                and previous["pid"] != os.getpid() and _pid_alive(previous["pid"]):
+                and previous["pid"] != os.getpid() and pid_alive(previous["pid"]):
             # flock granted although the recorded holder still runs here: a filesystem without flock semantics
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
@@ -105,16 +111,33 @@ class RunDirLock:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
 
+    def heartbeat(self, force: bool = False) -> None:
+        """Nothing to refresh: the kernel holds a flock for as long as the process lives."""
 
-def run_dir_contents(run_dir: Path) -> list[str]:
-    """Entries of ``run_dir`` other than its lock file (empty if the folder does not exist)."""
-    if not run_dir.is_dir():
-        return []
-    return sorted(p.name for p in run_dir.iterdir() if p.name != LOCK_NAME)
+    def takeover_message(self) -> str:
+        holder = self.stale_holder or {}
+        return (f"{self.path}: took over the stale lock of pid {holder.get('pid')} on host {holder.get('host')} "
+                f"(that run is no longer running)")
 
 
-def prepare_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> list[str]:
+def open_run_dir_lock(run_dir: str | Path | Location):
+    """The lock of ``run_dir``: a ``RunDirLock`` (flock) for a local folder, a ``RunDirLease`` for an fsspec URL."""
+    where = Location(run_dir).require_writable()
+    if where.local is not None:
+        return RunDirLock(where.local)
+    from prismatic_cab.training.lease import RunDirLease  # lease.py imports this module
+
+    return RunDirLease(where)
+
+
+def run_dir_contents(run_dir: str | Path | Location) -> list[str]:
+    """Entries of ``run_dir`` other than its lock or lease file (empty if the folder does not exist)."""
+    return [n for n in Location(run_dir).listdir() if n not in (LOCK_NAME, LEASE_NAME)]
+
+
+def prepare_run_dir(run_dir: str | Path | Location, resume: bool, overwrite: bool) -> list[str]:
     """Refuse a fresh start in a used run dir (unless ``overwrite``, which deletes this stack's files); returns them."""
+    run_dir = Location(run_dir)
     contents = run_dir_contents(run_dir)
     if resume or not contents:
         return []
@@ -122,34 +145,25 @@ def prepare_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> list[str]:
         raise RunDirError(f"{run_dir} is not empty ({', '.join(contents[:4])}{', ...' if len(contents) > 4 else ''}): "
                           f"pass --resume true to continue that run, --overwrite true to start afresh there, "
                           f"or a new --run_dir")
-    removed = []
-    for name in RUN_ARTIFACTS:
-        path = run_dir / name
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.exists() or path.is_symlink():
-            path.unlink()
-        else:
-            continue
-        removed.append(name)
-    return removed
+    return [name for name in RUN_ARTIFACTS if (run_dir / name).rm()]
 
 
-def hold_run_dir(run_dir: Path, rank: int, resume: bool, overwrite: bool, log) -> RunDirLock | None:
-    """Rank 0 locks and checks ``run_dir``; every rank raises the same ``RunDirError`` if that fails (collective)."""
+def hold_run_dir(run_dir: str | Path | Location, rank: int, resume: bool, overwrite: bool, log):
+    """Rank 0 locks and checks ``run_dir``; every rank raises the same ``RunDirError`` if that fails (collective).
+
+    Returns rank 0's ``RunDirLock``/``RunDirLease`` (None on the other ranks)."""
     lock, error = None, None
     if rank == 0:
         try:
-            lock = RunDirLock(run_dir).acquire()
+            lock = open_run_dir_lock(run_dir).acquire()
             removed = prepare_run_dir(run_dir, resume, overwrite)
-        except (RunDirError, OSError) as err:
+        except (RunDirError, LocationError, OSError) as err:
             if lock is not None:
                 lock.release()
-            lock, error = None, f"{err}" if isinstance(err, RunDirError) else f"{run_dir}: {err}"
+            lock, error = None, f"{err}" if isinstance(err, ValueError) else f"{run_dir}: {err}"
         else:
             if lock.stale_holder:
-                log.warning(f"{lock.path}: took over the stale lock of pid {lock.stale_holder.get('pid')} on host "
-                            f"{lock.stale_holder.get('host')} (that run is no longer running)")
+                log.warning(lock.takeover_message())
             if removed:
                 log.warning(f"--overwrite true: deleted {', '.join(removed)} in {run_dir}")
     if dist.is_initialized() and dist.get_world_size() > 1:

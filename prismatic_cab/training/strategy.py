@@ -6,7 +6,9 @@ all-reduced asynchronously while the first forward runs), and FSDP2 sums gradien
 (divide factor 1, ``fsdp.py``) -- so 1 rank x batch 4 and 2 ranks x batch 1 x 2 accumulation
 steps take the same step. Gradients are reduced only on the last micro-batch. Metrics reach the
 host only on log/save/last steps (``step_sync.py``); the BPT loss and accuracy per chunk position
-travel as extras in the same all-reduce (no extra sync).
+travel as extras in the same all-reduce (no extra sync). The run dir may be a local folder or an
+fsspec URL (``location.py``): on log and save steps rank 0 also refreshes its run-dir lease and
+uploads ``metrics.jsonl`` there (host I/O, throttled; nothing for a local folder).
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ from __future__ import annotations
 import abc
 import contextlib
 import sys
-from pathlib import Path
 
 import draccus
 import torch
@@ -32,6 +33,7 @@ from prismatic_cab.training.checkpoint import CheckpointManager, check_compatibl
 from prismatic_cab.training.distributed import DistContext
 from prismatic_cab.training.fsdp import apply_fsdp
 from prismatic_cab.training.labels import dataset_bpt_window
+from prismatic_cab.training.location import Location
 from prismatic_cab.training.metrics import MetricsLog, peak_flops, peak_memory_bytes
 from prismatic_cab.training.nonfinite import check_finite_step
 from prismatic_cab.training.optim.materialize import get_optimizer
@@ -42,7 +44,6 @@ from prismatic_cab.training.scheduled_sampling import scheduled_uniforms
 from prismatic_cab.training.sharded_load import build_sharded_pretrained, loads_sharded
 from prismatic_cab.training.stateful import AttrStateful, FlatStateful
 from prismatic_cab.training.step_sync import PhaseTimer, StepSync
-from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 log = get_overwatch("train")
 
@@ -68,8 +69,8 @@ def identity(cfg: TrainConfig) -> dict:
 class TrainingStrategy(abc.ABC):
     def __init__(self, cfg: TrainConfig, ctx: DistContext) -> None:
         self.cfg, self.ctx = cfg, ctx
-        self.run_dir = Path(cfg.run_dir)
-        self.run_lock = None  # rank 0's lock on run_dir, held from setup() to the end of train()
+        self.run_dir = Location(cfg.run_dir, "run_dir")
+        self.run_lock = None  # rank 0's lock (or lease) on run_dir, held from setup() to the end of train()
 
     # --- what subclasses decide ------------------------------------------------------------------
     @abc.abstractmethod
@@ -130,9 +131,9 @@ class TrainingStrategy(abc.ABC):
             for change in changes:
                 log.warning(f"resume: {change} (allowed by --resume_overrides)")
         if ctx.is_rank_zero:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(self.run_dir / "config.yaml", draccus.dump(cfg))
-            atomic_write_json(self.run_dir / "config.json", draccus.encode(cfg))
+            self.run_dir.mkdir()
+            (self.run_dir / "config.yaml").write_text(draccus.dump(cfg))
+            (self.run_dir / "config.json").write_json(draccus.encode(cfg))
         self.metrics = MetricsLog(self.run_dir, ctx.is_rank_zero, resume_step, cfg.wandb, draccus.encode(cfg))
         self.flops_per_token = flops_per_token(self.policy)
         self.peak = peak_flops(ctx.device)
@@ -165,15 +166,23 @@ class TrainingStrategy(abc.ABC):
                     bar.set_postfix(loss=f"{last['loss']:.3f}")
                     if self.step % cfg.log_interval == 0 or self.step == cfg.max_steps:
                         self.metrics.log(last)
+                        self.heartbeat()
                 if (cfg.save_interval and self.step % cfg.save_interval == 0) or self.step == cfg.max_steps:
                     self.save()
+                    self.metrics.flush()
+                    self.heartbeat(force=True)
         finally:
             bar.close()
             self.loader.close()
             self.metrics.close()
             self.release_run_dir()
-        return {"step": self.step, "run_dir": str(self.run_dir.resolve()), "last": last,
+        return {"step": self.step, "run_dir": self.run_dir.resolve(), "last": last,
                 "checkpoint": str(self.checkpoints.root / "latest")}
+
+    def heartbeat(self, force: bool = False) -> None:
+        """Rank 0: refresh the run-dir lease of a URL run dir (throttled unless ``force``); a no-op locally."""
+        if self.run_lock is not None:
+            self.run_lock.heartbeat(force)
 
     def sync_step(self, step: int) -> bool:
         """Log, save and last steps: the only steps whose metrics (and non-finite check) reach the host."""

@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo study test lint clean
+.PHONY: setup demo study study-ablations test lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ demo: $(STAMP)
 # the testbed study of issue 11, full preset (sized for <= 90 minutes on 2 cores; resumes from its done markers)
 study: $(STAMP)
 	$(PY) vla_scripts/run_study.py --preset full --out runs/study
+
+# the full study plus the ablation rows (K, timestamp jitter, scheduled sampling), in the same folder
+study-ablations: $(STAMP)
+	$(PY) vla_scripts/run_study.py --preset ablations --out runs/study --publish docs/results/testbed.md
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -150,8 +150,10 @@ def training_curves(runs: dict[str, dict], path: Path) -> None:
         rows = _records(run["metrics"])
         steps = [r["step"] for r in rows]
         axes[0].plot(steps, [r["loss"] for r in rows], label=name)
+        head = "loss_bpt" if rows and "loss_bpt" in rows[0] else "loss_completion"
+        if rows and head in rows[0]:
+            axes[1].plot(steps, [r[head] for r in rows], label=name)
         if rows and "loss_bpt" in rows[0]:
-            axes[1].plot(steps, [r["loss_bpt"] for r in rows], label=name)
             split = [position_split(r) for r in rows]
             axes[2].plot(steps, [a for a, _ in split], label=f"{name} pos 0")
             axes[2].plot(steps, [b for _, b in split], "--", label=f"{name} pos 1-5")
@@ -194,14 +196,15 @@ def training_section(train: dict) -> list[str]:
          "positions 1-5 also see the teacher-forced BPT token of the step before. Samples/s: median over log "
          "intervals; training loop "
          "s: the loop's own step times summed (start-up excluded).", "",
-         "| method | steps | training loop s | samples/s | final loss | BPT acc | BPT loss pos 0 | BPT loss pos 1-5 |",
-         "|---|---|---|---|---|---|---|---|"]
+         "| method | steps | training loop s | samples/s | final loss | completion-head loss | BPT acc "
+         "| BPT loss pos 0 | BPT loss pos 1-5 |", "|---|---|---|---|---|---|---|---|---|"]
     for m in METHODS:
         t = train_stats(train[m]["metrics"])
         last = t["last"]
         p0, later = position_split(last)
         L.append(f"| {m} | {last.get('step')} | {_num(t['train_seconds'])} | {_num(t['samples_per_s'])} | "
-                 f"{_num(last.get('loss'), 3)} | {_num(last.get('bpt_accuracy'), 3)} | {_num(p0, 3)} | "
+                 f"{_num(last.get('loss'), 3)} | {_num(last.get('loss_bpt', last.get('loss_completion')), 3)} | "
+                 f"{_num(last.get('bpt_accuracy'), 3)} | {_num(p0, 3)} | "
                  f"{_num(later, 3)} |")
     return L + [""]
 

@@ -96,6 +96,15 @@ def claims(e1: dict, e2: dict) -> list[dict]:
     return out
 
 
+def scripted_overrun(results: dict) -> dict[str, dict]:
+    """Per export: Overrun (value, CI) under FS and CD with scripted control, and whether CD cuts it."""
+    rows: dict[str, dict] = {}
+    for e in results["entries"]:
+        rows.setdefault(e["export"], {})[e["switching"]] = (e.get("overrun"), e.get("ci", {}).get("overrun"))
+    return {m: {**r, "verdict": better(r["cd"], r["fs"], lower_is_better=True)}
+            for m, r in rows.items() if "fs" in r and "cd" in r}
+
+
 def learned(controls: dict) -> dict[str, dict]:
     """Per method row: its test F1, the two controls', and "learned" / "not learned"."""
     rows = {}
@@ -319,6 +328,10 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += ["- reliability: [audit/reliability.png](audit/reliability.png) ([json](audit/reliability.json))", "",
           "## Claims (judged from the CIs: overlap = inconclusive)", ""]
     L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})" for c in verdicts]
+    scripted = scripted_overrun(_load(out / "e2_scripted" / "results.json"))
+    L += ["", "Claim (c) again under scripted control (the expert acts, so Overrun measures the switch alone; beyond "
+          "the paper, same rule):", ""]
+    L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}**" for m, row in scripted.items()]
     L.append("")
     text = "\n".join(L)
     tmp = out / "report.md.tmp"

@@ -79,11 +79,13 @@ def test_scripted_cd_switches_by_the_policys_scores(export, monkeypatch):
     make_env = lambda s: TestbedEnv(s.tasks, max_steps=400)  # noqa: E731
     (fires,), _ = run_episodes(policy, [spec], make_env, switching="cd", rule=SwitchRule("full", -1.0, 1),
                                make_actor=_expert, stop_on_success=True, greedy=True)
-    assert fires.switch_steps == [0] and calls   # theta below every score: the wrapper switches at once
+    assert fires.switch_steps == [0]   # theta below every score: the wrapper switches at once ...
+    assert len(calls) == 1              # ... and with no switch left to decide the policy is not asked again
     assert fires.first_success == _by_hand(0, 400)   # ... and the expert then follows the second instruction
     (never,), _ = run_episodes(policy, [spec], make_env, switching="cd", rule=SwitchRule("full", 1e9, 1),
                                make_actor=_expert, stop_on_success=True, greedy=True)
     assert never.switch_steps == [] and never.first_success[0] is not None and never.first_success[1] is None
+    assert len(calls) == 1 + 400 // 4   # a switch stays possible: one query per stride-4 chunk
     assert never.length == 400   # the first subtask succeeded but no switch came: the outcome stays open
 
 

@@ -18,8 +18,9 @@ in fixed groups of ``batch_size`` in the order given, so a rerun of the same gro
 
 Scripted control (``make_actor``): another actor (the testbed's scripted expert, which follows the
 active sub-instruction) chooses every action and the policy only supplies the completion scores,
-so the switching rule is judged apart from the policy's control. Under ``fs``/``off`` nothing reads
-those scores, so the policy is not queried at all. ``stop_on_success`` ends an episode once every
+so the switching rule is judged apart from the policy's control. The policy is queried for an
+episode only while something reads its scores: under ``fs``/``off`` never, under ``cd`` until the
+last switch (the wrapper is one-shot and capped). ``stop_on_success`` ends an episode once every
 sub-task has succeeded and the last one is active: nothing after that can change its E2 outcome
 (banks keep the full horizon).
 """
@@ -86,6 +87,16 @@ class _Running:
     def _prep(self, frame: Frame) -> np.ndarray:
         return self.policy.preprocessing.from_render(frame.rgb, frame.gui_open, frame.cursor_xy)
 
+    def reads_scores(self) -> bool:
+        """Does anything still read this episode's scores? Its policy acts (learned control), or its CD
+        wrapper can still switch (scripted control). Once False it stays False."""
+        if self.actor is None:
+            return True
+        if self.switcher is None:
+            return False
+        last = len(self.spec.tasks) - 1
+        return self.env.active < last or (last == 0 and not self.switch_steps)
+
     @property
     def instruction(self) -> str:
         return instruction_of(self.spec.tasks[self.env.active])
@@ -129,7 +140,6 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
     if switching == "cd" and rule is None:
         raise ValueError("switching 'cd' needs a calibrated rule (calibration.json)")
     readout = rule.kernel if rule is not None else "full"
-    scores_needed = make_actor is None or switching == "cd"
     results, env_steps, start = [], 0, time.perf_counter()
     bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
     for lo in range(0, len(specs), batch_size):
@@ -147,29 +157,37 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
             if not live:
                 break
             need = [r for r in live if not r.pending]
-            if need and scores_needed:
-                _query(policy, need, stride, greedy, generator, readout, learnable)
-            elif need:   # scripted control without CD: nothing reads the scores
-                for r in need:
-                    r.pending = [({}, float("nan"))] * stride
+            ask = [r for r in need if r.reads_scores()]
+            if ask:
+                _query(policy, ask, stride, greedy, generator, readout, learnable)
+            for r in need:
+                if not r.reads_scores():   # scripted control, no switch left to decide: the policy is not asked
+                    r.pending = [({}, None)] * stride
             switched = []
             for r in live:
                 r.action, score = r.pending.pop(0)
-                r.scores.append(score)
-                fire = r.switcher.update(score) if r.switcher is not None else t in r.fs_steps
+                r.scores.append(float("nan") if score is None else score)
+                if r.switcher is not None:
+                    fire = score is not None and r.switcher.update(score)
+                else:
+                    fire = t in r.fs_steps
                 if fire and r.env.active < len(r.spec.tasks) - 1:
                     r.env.set_active(r.env.active + 1)
                     r.switch_steps.append(t)
                     switched.append(r)
                 elif fire and len(r.spec.tasks) == 1 and not r.switch_steps:
                     r.switch_steps.append(t)  # single task: the first Complete(t) is its "done" signal
-            if switched and scores_needed:  # re-query at once with the new instruction (the switch step's readout)
-                _query(policy, switched, stride, greedy, generator, readout, learnable)
-                for r in switched:
+            again = [r for r in switched if r.reads_scores()]
+            if again:  # re-query at once with the new instruction; its first readout is the switch step's
+                _query(policy, again, stride, greedy, generator, readout, learnable)
+                for r in again:
                     r.action, _ = r.pending.pop(0)
+            for r in switched:
+                if not r.reads_scores():
+                    r.pending = []
             for r in live:
                 frame = r.env.step(r.actor() if r.actor is not None else r.action)
-                if scores_needed:   # preprocessing (a JPEG round trip per frame) only for a policy that reads it
+                if r.reads_scores():   # preprocessing (a JPEG round trip per frame) only for a policy to read
                     r.observe(frame)
                 r.finished = stop_on_success and r.env.active == len(r.spec.tasks) - 1 \
                     and all(s is not None for s in r.env.first_success)

@@ -7,8 +7,8 @@ is required.
 
 ``smoke`` -- an integration test, <= 3 minutes on the 2-core lab machine (measured, see the README):
 2 tasks (craft:crafting_table, mine:oak_log), 3 noised-expert training episodes per task, a 2-setting
-select sweep and 20 steps per training (global batch 4, one process per training, two at a time), banks of
-2 episodes per task with horizon 60, E1 bootstrap 200, E2 one composite x 1 episode at horizon 60,
+select sweep and 10 steps per training (global batch 4, one process per training, two at a time), banks of
+2 episodes per task with horizon 60, E1 bootstrap 200, E2 one composite x 1 episode at horizon 40,
 Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 
 ``full`` -- sized for <= 90 minutes of the 2-core box's time (trainings dominate; see the README for the
@@ -116,11 +116,11 @@ SWEEP_METHOD = "cab_when"
 PRESETS: dict[str, StudyPreset] = {
     "smoke": StudyPreset(
         name="smoke", tasks=("craft:crafting_table", "mine:oak_log"), train_episodes_per_task=3, train_noise=0.1,
-        data_seed=0, max_steps=20, save_interval=20, global_batch_size=4, per_device_batch_size=4, train_nproc=1,
+        data_seed=0, max_steps=10, save_interval=10, global_batch_size=4, per_device_batch_size=4, train_nproc=1,
         parallel=2,
         loader_workers=0, bank_episodes_per_task=2, bank_horizon=60, bank_experts=("expert:0.1", "expert:0.4"),
         bootstrap=200, e2_composites=("mine:oak_log+craft:crafting_table",), e2_episodes_per_task=1,
-        e2_horizon=60, workers=2,
+        e2_horizon=40, workers=2,
         sweep=(("frozen", ("--model.freeze_vision", "true")), ("trained", ("--model.freeze_vision", "false"))),
         select_bank_episodes_per_task=1, e2_single_episodes_per_task=1, e2_single_tasks=("mine:oak_log",),
         scripted_noise=0.1,

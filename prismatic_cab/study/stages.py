@@ -92,9 +92,9 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     run_commands("select", out, exports, p.parallel)
     banks = [(f"bank_{k}", [PY, str(SCRIPTS / "build_bank.py"), "--out", str(sel / f"bank_{k}"), "--split", "dev",
                             "--episodes_per_task", str(p.select_bank_episodes_per_task), "--tasks", listing(p.tasks),
-                            "--behaviour", listing(p.bank_experts), "--workers", str(p.workers), "--seed", str(k),
-                            "--horizon", str(p.bank_horizon)]) for k in (1, 2)]
-    run_commands("select", out, banks, 1)
+                            "--behaviour", listing(p.bank_experts), "--workers", str(max(1, p.workers // 2)),
+                            "--seed", str(k), "--horizon", str(p.bank_horizon)]) for k in (1, 2)]
+    run_commands("select", out, banks, 2)   # the two banks side by side, one worker each
     e1 = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(sel / "bank_1"),
           "--test_bank", str(sel / "bank_2"), "--exports", listing(str(sel / "exports" / n) for n in names),
           "--names", listing(names), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),

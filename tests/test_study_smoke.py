@@ -77,6 +77,18 @@ def test_scheduler_respects_needs_and_fills_both_cores(tmp_path, monkeypatch):
     events.clear()
     assert list(pipeline.run_all(tmp_path, get_preset("full"))) == ["a", "b", "c", "d"] and events == []  # markers
 
+    # a stage waits for its needs even when a core is free
+    events.clear()
+    monkeypatch.setattr(pipeline, "STAGES", (Stage("slow", body("slow", 0.3), (), 1),
+                                             Stage("late", body("late", 0.01), ("slow",), 1)))
+    pipeline.run_all(tmp_path / "needs", get_preset("full"))
+    assert events.index(("start", "late")) > events.index(("end", "slow")), events
+    # two 2-core stages never overlap on a 2-core budget, though neither needs the other
+    events.clear()
+    monkeypatch.setattr(pipeline, "STAGES", (Stage("t1", body("t1", 0.2), (), 2), Stage("t2", body("t2", 0.01), (), 2)))
+    pipeline.run_all(tmp_path / "cores", get_preset("full"), cores=2)
+    assert events.index(("start", "t2")) > events.index(("end", "t1")), events
+
     def boom(out, p):
         raise RuntimeError("stage b broke")
     monkeypatch.setattr(pipeline, "STAGES", (Stage("a2", body("a2", 0.01), (), 1), Stage("b2", boom, ("a2",), 1),

@@ -17,6 +17,7 @@ from pathlib import Path
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands
 from prismatic_cab.study.stages import _e2_cmd, _train_all, chosen_setting
+from prismatic_cab.util.io import atomic_write_text
 
 ABLATED = "cab"        # the method every ablation row retrains
 MAIN_ROW = "main"      # the main run's cab export: K = 20, a = 0, no scheduled sampling
@@ -51,10 +52,7 @@ def _merge_scores(parts: list[tuple[str, Path, str]], dst: Path) -> int:
                 rec = json.loads(line)
                 if rec["method"] == method:
                     lines.append(json.dumps({**rec, "method": f"{row}/full"}) + "\n")
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_suffix(".tmp")
-    tmp.write_text("".join(lines))
-    tmp.replace(dst)
+    atomic_write_text(dst, "".join(lines))
     return len(lines)
 
 
@@ -84,9 +82,8 @@ def stage_ablation_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]
     root = _dir(out)
     cmds = []
     for row, _ in p.ablations:
-        cmd = _e2_cmd(out, p, f"ablations/e2/{row}", (row,), list(p.e2_composites), p.e2_episodes_per_task, "[cd]")
-        cmd[cmd.index("--exports") + 1] = listing([str(root / "exports" / row)])
-        cmd[cmd.index("--calibration") + 1] = str(root / "e1_parts" / row / "calibration.json")
-        cmds.append((row, cmd))
+        cmds.append((row, _e2_cmd(out, p, f"ablations/e2/{row}", (row,), list(p.e2_composites),
+                                  p.e2_episodes_per_task, "[cd]", exports=[root / "exports" / row],
+                                  calibration=root / "e1_parts" / row / "calibration.json")))
     run_commands("ablation_e2", out, cmds, 2)
     return [c for _, c in cmds], {"rows": [row for row, _ in p.ablations]}

@@ -11,10 +11,10 @@ above both controls' CIs.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS
+from prismatic_cab.util.io import atomic_write_text
 
 HOLDS, FAILS, OPEN = "holds", "does not hold", "inconclusive"
 
@@ -334,9 +334,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}**" for m, row in scripted.items()]
     L.append("")
     text = "\n".join(L)
-    tmp = out / "report.md.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, out / "report.md")
+    atomic_write_text(out / "report.md", text)
     return {"report": str(out / "report.md"), "claims": {c["claim"]: c["verdict"] for c in verdicts},
             "not_learned": [k for k, r in status.items() if r["status"] == "not learned"], "plots": plots}
 
@@ -360,8 +358,5 @@ def publish(out: Path, dest: Path) -> list[Path]:
         shutil.copyfile(src, target)
         copied.append(target)
     text = re.sub(r"\]\(([^)#:]+)\)", lambda m: f"]({folder.name}/{m.group(1)})", text)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, dest)
+    atomic_write_text(dest, text)
     return copied

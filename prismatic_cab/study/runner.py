@@ -17,6 +17,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from prismatic_cab.util.io import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = ROOT / "vla_scripts"
 CONFIGS = ROOT / "configs" / "testbed"
@@ -100,10 +102,7 @@ def run_stage(out: Path, stage: str, body: Callable[[], tuple[list[list[str]], d
     commands, summary = body()
     record = {"stage": stage, "command": [" ".join(c) for c in commands], "started_at": started_at,
               "finished_at": _now(), "seconds": round(time.perf_counter() - start, 2), "summary": summary}
-    marker.parent.mkdir(parents=True, exist_ok=True)
-    tmp = marker.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record, indent=1))
-    tmp.replace(marker)
+    atomic_write_text(marker, json.dumps(record, indent=1))
     print(f"   {stage} done in {record['seconds']:.1f}s", flush=True)
     return {**record, "skipped": False}
 

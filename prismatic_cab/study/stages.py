@@ -13,6 +13,7 @@ from pathlib import Path
 
 from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS, SWEEP_METHOD, StudyPreset
 from prismatic_cab.study.runner import CONFIGS, PY, SCRIPTS, THREADS, StageError, listing, run_commands
+from prismatic_cab.util.io import atomic_write_text
 
 
 def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -107,9 +108,7 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     choice = {"setting": best, "overrides": list(dict(p.sweep)[best]), "method": SWEEP_METHOD,
               "by": "E1 F1 of the full readout on selection bank 2 (dev split), rule calibrated on bank 1",
               "f1": f1, "training": trained["runs"]}
-    tmp = sel / "choice.json.tmp"
-    tmp.write_text(json.dumps(choice, indent=1))
-    tmp.replace(sel / "choice.json")
+    atomic_write_text(sel / "choice.json", json.dumps(choice, indent=1))
     return [*trained["commands"], *(c for _, c in exports), *(c for _, c in banks), e1], choice
 
 
@@ -185,8 +184,7 @@ def write_control_scores(src: Path, dst: Path, seed: int) -> dict:
             n = len(r["scores"])
             scores = (donor + [donor[-1]] * n)[:n] if donor else [0.0] * n   # episodes may differ in length
             out_rows.append({**r, "method": f"{method}/shuffled", "scores": scores})
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    dst.write_text("".join(json.dumps(r) + "\n" for r in out_rows))
+    atomic_write_text(dst, "".join(json.dumps(r) + "\n" for r in out_rows))
     return {"methods": len(by_method), "controls": len(by_method) + 1}
 
 
@@ -202,11 +200,15 @@ def stage_e1_controls(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]
 
 
 def _e2_cmd(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], tasks: list[str], episodes: int,
-            switching: str, extra: tuple[str, ...] = ()) -> list[str]:
-    calibration = ["--calibration", str(out / "e1" / "calibration.json")] if "cd" in switching else []
+            switching: str, extra: tuple[str, ...] = (), exports: list[Path] | None = None,
+            calibration: Path | None = None) -> list[str]:
+    """``evaluate.py --mode e2`` of ``methods`` (exports: ``out/exports/<method>`` unless given); a CD run switches
+    by ``calibration`` (default: the study's ``e1/calibration.json``)."""
+    exports = exports or [out / "exports" / m for m in methods]
+    rule = ["--calibration", str(calibration or out / "e1" / "calibration.json")] if "cd" in switching else []
     return [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e2",
-            "--exports", listing(str(out / "exports" / m) for m in methods), "--names", listing(methods),
-            *calibration, "--switching", switching,
+            "--exports", listing(str(e) for e in exports), "--names", listing(methods),
+            *rule, "--switching", switching,
             "--tasks", listing(tasks), "--episodes_per_task", str(episodes), "--videos_per_task", "0",
             "--bootstrap", str(p.bootstrap), "--horizon", str(p.e2_horizon), "--out", str(out / folder),
             *extra, *THREADS]

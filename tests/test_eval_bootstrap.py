@@ -141,7 +141,8 @@ def e2_records(export, switching, rng, n=30, p_first=0.8, p_second=0.5, jitter=1
         second = 500 if first is not None and rng.random() < p_second else None
         switch = None if switching == "fs" or first is None else first + int(rng.integers(-jitter, jitter + 1))
         out.append({"export": export, "switching": switching, "tasks": ["mine:stone", "craft:furnace"], "seed": i,
-                    "first_success": [first, second], "switch_step": switch, "success": second is not None})
+                    "first_success": [first, second], "switch_step": switch, "success": second is not None,
+                    "t_star": first})
     return out
 
 
@@ -160,7 +161,8 @@ def test_summarize_e2_entries_cis_and_when_x_how_table():
         assert e["sr2_given_1"] == pytest.approx(
             sum(r["first_success"][1] is not None for r in eps if r["export"] == e["export"]
                 and r["switching"] == e["switching"] and len(r["tasks"]) == 2 and r["first_success"][0] is not None)
-            / e["n_timed"])
+            / e["n_first_done"])
+        assert e["n_timed"] == e["n_first_done"]   # here the offline t* is the closed-loop one
         for m in ("single_sr", "composite_sr", "sr2_given_1"):
             lo, hi = e["ci"][m]
             assert 0.0 <= lo <= e[m] + 1e-9 and e[m] - 1e-9 <= hi <= 1.0

@@ -149,8 +149,12 @@ def test_pure_modules_import_neither_torch_nor_training():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-def e2(tasks, first, switch, success):
-    return {"tasks": tasks, "first_success": first, "switch_step": switch, "success": success}
+def e2(tasks, first, switch, success, t_star="closed-loop"):
+    """An E2 record; a composite's offline t* defaults to its closed-loop first success of sub-task 1."""
+    rec = {"tasks": tasks, "first_success": first, "switch_step": switch, "success": success}
+    if len(tasks) > 1:
+        rec["t_star"] = first[0] if t_star == "closed-loop" else t_star
+    return rec
 
 
 def test_e2_rates_on_hand_built_episodes():
@@ -162,13 +166,19 @@ def test_e2_rates_on_hand_built_episodes():
         e2(["mine:oak_log", "craft:crafting_table"], [100, None], 100 + DELTA + 1, False),  # overrun
         e2(["mine:oak_log", "craft:crafting_table"], [100, None], None, False),            # overrun: never
         e2(["mine:oak_log", "craft:crafting_table"], [None, None], 50, False),             # no t*: untimed
+        # switched at 50, before sub-task 1 was done, which then never succeeded: premature by the offline t*
+        e2(["mine:oak_log", "craft:crafting_table"], [None, None], 50, False, t_star=100),
+        # sub-task 1 succeeded in closed loop but not in its switching-OFF reference: SR_{2|1} counts it, timing not
+        e2(["mine:oak_log", "craft:crafting_table"], [40, 90], 40, True, t_star=None),
     ]
     ind = e2_indicators(recs)
     r = {k: float(v) for k, v in e2_from_counts(ind.counts()).items()}
     assert r["single_sr"] == 0.5
-    assert r["composite_sr"] == pytest.approx(1 / 5)
-    assert r["sr2_given_1"] == pytest.approx(1 / 4)
-    assert (r["hit"], r["premature"], r["overrun"]) == (0.25, 0.25, 0.5)
+    assert r["composite_sr"] == pytest.approx(2 / 7)
+    assert r["sr2_given_1"] == pytest.approx(2 / 5)
+    assert (r["hit"], r["premature"], r["overrun"]) == (0.2, 0.4, 0.4)
+    with pytest.raises(ValueError, match="missing field 't_star'"):
+        e2_indicators([{k: v for k, v in recs[2].items() if k != "t_star"}])
     assert list(ind.strata[:3]) == ["mine:oak_log", "mine:oak_log", "mine:oak_log>craft:crafting_table"]
     # a single-task-only run: composite rates are undefined (NaN), no crash
     r1 = e2_from_counts(e2_indicators(recs[:2]).counts())

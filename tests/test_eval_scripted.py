@@ -107,3 +107,35 @@ def test_config_refuses_scripted_control_off_the_testbed():
         EvaluateConfig(mode="e2", out="x", exports=["e"], control="puppet")
     with pytest.raises(ValueError, match="expert_noise"):
         EvaluateConfig(mode="e2", out="x", exports=["e"], control="scripted", expert_noise=1.5)
+
+
+def test_e2_times_switches_against_the_offline_t_star_of_a_switching_off_reference(export, tmp_path, monkeypatch):
+    """The paper's t* is *offline*: a switch before sub-task 1 is done must count as Premature even when the
+    closed-loop episode then never completes sub-task 1 (a closed-loop t* would drop exactly that episode)."""
+    from prismatic_cab.eval import e2 as e2_module
+    from prismatic_cab.eval.e2_metrics import summarize_e2
+    from prismatic_cab.sim.seeds import episode_seed
+
+    tasks, horizon = ("combat:cow", "smelt:cooked_beef"), 200
+    env = TestbedEnv(tasks, max_steps=horizon)
+    env.reset(episode_seed("e2", 0, 0))
+    expert = make_expert(env.env, seed=episode_seed("e2", 0, 0), noise=0.0)
+    for _ in range(horizon):   # the offline reference by hand: switching OFF until sub-task 1 succeeds
+        env.step(expert())
+        if env.first_success[0] is not None:
+            break
+    t_star = env.first_success[0]
+    assert t_star is not None and horizon // 2 < t_star - 20   # FS switches at 100: premature by the offline t*
+    kw = {"calibration": None, "switching": ["fs"], "tasks": ["+".join(tasks)], "episodes_per_task": 1,
+          "horizon": horizon, "videos_per_task": 0, "control": "scripted"}
+    (record,), speed = run_e2([str(export)], tmp_path / "e2", **kw)
+    assert record["switch_step"] == horizon // 2 and record["t_star"] == t_star
+    (reference,) = e2_module.read_finished(tmp_path / "e2" / e2_module.REFERENCE_FILE)
+    assert reference["switching"] == "off" and reference["length"] == t_star + 1   # stopped at its first success
+    entry = summarize_e2([record], bootstrap=20)["entries"][0]
+    assert (entry["premature"], entry["hit"], entry["overrun"], entry["n_timed"]) == (1.0, 0.0, 0.0, 1)
+    assert record["first_success"][0] is None and entry["n_first_done"] == 0   # closed loop never finished it
+    # resumed: neither the episode nor its reference runs again
+    monkeypatch.setattr(e2_module, "run_episodes", lambda _p, todo, *a, **k: (todo and pytest.fail("rerun"), {}))
+    (again,), _ = run_e2([str(export)], tmp_path / "e2", **kw)
+    assert again["t_star"] == t_star

@@ -10,6 +10,12 @@ mode) are kept as VPT recordings under ``videos/``. ``results.json`` and ``table
 recomputed from ``episodes.jsonl`` at the end. An episode ends at its horizon or as soon as every
 sub-task has succeeded (nothing later changes its outcome).
 
+Timing (Premature / Overrun / Hit) is judged against the paper's *offline* completion time t*:
+for each export and composite episode seed, a reference rollout with switching OFF (same seed,
+same control, no video) runs until sub-task 1 first succeeds or the horizon; its step is the
+episode's ``t_star`` (null: never). References are appended to ``reference.jsonl`` and resume
+the same way; they are run once per export and shared by its switching modes.
+
 ``control="scripted"`` (beyond the paper; isolates *when*): the testbed's scripted expert (noise
 ``expert_noise``) acts and follows the active sub-instruction; the export only supplies the
 completion scores that the CD wrapper switches by. A folder holds one control: records of the
@@ -32,6 +38,7 @@ from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.io import append_text
 
 EPISODES_FILE = "episodes.jsonl"
+REFERENCE_FILE = "reference.jsonl"
 ENVIRONMENTS = ("testbed", "minestudio")
 CONTROLS = ("learned", "scripted")
 
@@ -109,13 +116,15 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     if "cd" in switching and calib is None:
         raise ValueError("switching 'cd' needs --calibration (the calibration.json written by --mode e1)")
     out.mkdir(parents=True, exist_ok=True)
-    path = out / EPISODES_FILE
-    finished = read_finished(path)
-    done = {r["key"] for r in finished}
-    other = sorted({r.get("control", "learned") for r in finished} - {control})
-    if other:
-        raise ValueError(f"{path}: holds episodes under {other[0]} control, this run is {control}; "
-                         "use another --out")
+    path, ref_path = out / EPISODES_FILE, out / REFERENCE_FILE
+    finished, references = read_finished(path), read_finished(ref_path)
+    done = {r["key"] for r in finished + references}
+    for file, recs in ((path, finished), (ref_path, references)):
+        other = sorted({r.get("control", "learned") for r in recs} - {control})
+        if other:
+            raise ValueError(f"{file}: holds episodes under {other[0]} control, this run is {control}; "
+                             "use another --out")
+    composites = [ts for ts in task_sets if len(ts) > 1]
     make_actor = None
     if control == "scripted":
         from prismatic_cab.sim.experts import make_expert
@@ -126,7 +135,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
         sha = policy.weights_sha256
-        stale = sorted({r["key"].split("|")[0] for r in finished
+        stale = sorted({r["key"].split("|")[0] for r in finished + references
                         if r["export"] == policy.name and r.get("export_sha256") != sha})
         if stale:
             raise ValueError(f"{path}: episodes of {stale[0]!r} were run with other weights than {export} "
@@ -146,23 +155,15 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             todo = [s for s in specs if s.key not in done]
             video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
 
-            def make_env(spec, video_keys=video_keys, env=env):
-                if env == "minestudio":
-                    from prismatic_cab.eval.minestudio_env import MineStudioEnv
-
-                    return MineStudioEnv(spec.tasks, max_steps=horizon)
-                env = TestbedEnv(spec.tasks, max_steps=horizon)
-                if spec.key in video_keys:
-                    env.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))
-                return env
+            def make_env(spec, video_keys=video_keys):
+                made = _bare_env(env, spec, horizon)
+                if env == "testbed" and spec.key in video_keys:
+                    made.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))
+                return made
 
             def on_done(result, env, mode=mode, policy=policy):
                 env.close()
-                record = {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
-                          "switching": mode, "how_on": policy.how_on, "control": control,
-                          "tasks": list(result.spec.tasks), "seed": result.spec.seed,
-                          "first_success": result.first_success, "switch_step": result.switch_step,
-                          "success": result.success, "length": result.length}
+                record = _record(result, policy, mode, control)
                 append_text(path, json.dumps(record) + "\n")
                 finished.append(record)
 
@@ -171,5 +172,53 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
                                     learnable=learnable, on_done=on_done, make_actor=make_actor,
                                     stop_on_success=True, progress=progress)
             stats[f"{policy.name}|{mode}"] = speed
+        if composites:  # the offline t* of each composite seed: switching OFF until sub-task 1 first succeeds
+            specs = plan_episodes(policy.name, "reference", composites, episodes_per_task, seed)
+            requested |= {s.key for s in specs}
+
+            def on_reference(result, env, policy=policy):
+                env.close()
+                record = _record(result, policy, "off", control)
+                append_text(ref_path, json.dumps(record) + "\n")
+                references.append(record)
+
+            _, speed = run_episodes(policy, [s for s in specs if s.key not in done],
+                                    lambda spec: _bare_env(env, spec, horizon), switching="off", stride=stride,
+                                    greedy=greedy, seed=seed, batch_size=batch_size, on_done=on_reference,
+                                    make_actor=make_actor, stop_on_first_success=True, progress=progress)
+            stats[f"{policy.name}|reference"] = speed
     # the folder may also hold episodes of other exports, modes or task sets from earlier runs: report only this one's
-    return [r for r in finished if r["key"] in requested], stats
+    return with_offline_t_star([r for r in finished if r["key"] in requested],
+                               [r for r in references if r["key"] in requested]), stats
+
+
+def _record(result, policy: EvalPolicy, mode: str, control: str) -> dict:
+    return {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
+            "switching": mode, "how_on": policy.how_on, "control": control,
+            "tasks": list(result.spec.tasks), "seed": result.spec.seed,
+            "first_success": result.first_success, "switch_step": result.switch_step,
+            "success": result.success, "length": result.length}
+
+
+def _bare_env(env: str, spec: EpisodeSpec, horizon: int | None):
+    if env == "minestudio":
+        from prismatic_cab.eval.minestudio_env import MineStudioEnv
+
+        return MineStudioEnv(spec.tasks, max_steps=horizon)
+    return TestbedEnv(spec.tasks, max_steps=horizon)
+
+
+def with_offline_t_star(records: list[dict], references: list[dict]) -> list[dict]:
+    """Copies of ``records``, each composite given ``t_star`` = its reference's first success of sub-task 1
+    (same export, task tuple and seed); a composite without a reference is an error, not untimed."""
+    t_star = {(r["export"], tuple(r["tasks"]), r["seed"]): r["first_success"][0] for r in references}
+    out = []
+    for r in records:
+        r = dict(r)
+        if len(r["tasks"]) > 1:
+            key = (r["export"], tuple(r["tasks"]), r["seed"])
+            if key not in t_star:
+                raise ValueError(f"episode {r['key']}: no switching-OFF reference for {key} in {REFERENCE_FILE}")
+            r["t_star"] = t_star[key]
+        out.append(r)
+    return out

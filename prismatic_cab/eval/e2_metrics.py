@@ -6,8 +6,10 @@ summarised the same way. Formulas live in ``metrics`` (``e2_indicators``); resam
 ``bootstrap`` (episodes within each task tuple, per-tuple counts fixed).
 
 Entry: ``{"export", "switching", "how", "single_sr", "composite_sr", "sr2_given_1", "premature",
-"overrun", "hit", "n_episodes", "n_single", "n_composite", "n_timed", "ci": {metric: [lo, hi]}}``,
+"overrun", "hit", "n_episodes", "n_single", "n_composite", "n_first_done", "n_timed", "ci": {metric: [lo, hi]}}``,
 fractions in [0, 1], null where undefined (e.g. composite rates of a single-task-only run).
+``n_first_done`` counts the composites whose sub-task 1 succeeded in closed loop (SR_{2|1}'s
+denominator), ``n_timed`` those with an offline t* (the timing rates' denominator; see ``metrics``).
 
 Choices where the issue is silent (written down here):
 - Entries are in order of first appearance of their (export, switching) pair; each pair is
@@ -51,7 +53,7 @@ def summarize_entry(records: Sequence[Mapping], n_boot: int = DEFAULT_REPLICATES
     reps = e2_from_counts(weighted_sums(replicate_weights(ind.strata, n_boot, seed), ind.columns))
     out = {m: _num(point[m]) for m in E2_METRICS}
     out.update({"n_episodes": len(records), "n_single": int(counts[1]), "n_composite": int(counts[3]),
-                "n_timed": int(counts[7])})
+                "n_first_done": int(counts[5]), "n_timed": int(counts[7])})
     ci = {}
     for m in E2_METRICS:
         lo, hi = percentile_ci(reps[m])

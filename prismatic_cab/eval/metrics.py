@@ -20,8 +20,12 @@ Choices where the paper is silent (written down here):
   groups present for every method evaluated together; NaN if there is none.
 - E2 rates are NaN when their denominator is empty (e.g. composite_sr of a single-task run).
   A sub-instruction "succeeds" when its ``first_success`` is not null. Timing uses the first
-  sub-instruction of composite episodes with t* = first_success[0] defined, t_hat = switch_step:
-  hit |t_hat - t*| <= Delta, premature t_hat < t* - Delta, overrun t_hat > t* + Delta or no switch.
+  sub-instruction of composite episodes, t_hat = switch_step, against the paper's *offline*
+  completion time t* = the record's ``t_star`` (the first success of sub-task 1 when the same seed
+  is rolled out with switching OFF; ``e2`` runs those references), over the episodes where that t*
+  is defined: hit |t_hat - t*| <= Delta, premature t_hat < t* - Delta, overrun t_hat > t* + Delta or
+  no switch. Not the closed-loop first_success[0]: a switch before sub-task 1 is done usually stops
+  it from ever succeeding, so a closed-loop t* would drop exactly the premature episodes.
 """
 
 from __future__ import annotations
@@ -198,6 +202,9 @@ def e2_episode_columns(record: Mapping, delta: int = DELTA, source: str = "episo
     tasks, first = list(record["tasks"]), list(record["first_success"])
     if not tasks or len(first) != len(tasks):
         raise ValueError(f"{source}: first_success has {len(first)} entries for {len(tasks)} tasks")
+    if len(tasks) > 1 and "t_star" not in record:
+        raise ValueError(f"{source}: missing field 't_star' (a composite's offline first-success step of sub-task 1, "
+                         "null if it never succeeded with switching OFF)")
     success, t_hat = bool(record["success"]), record["switch_step"]
     composite = len(tasks) > 1
     single = [float(success), 1.0] if not composite else [0.0, 0.0]
@@ -208,7 +215,8 @@ def e2_episode_columns(record: Mapping, delta: int = DELTA, source: str = "episo
     if composite:
         if first[0] is not None:
             sr21 = [float(first[1] is not None), 1.0]
-            t_star, timed = int(first[0]), 1.0
+        if record["t_star"] is not None:
+            t_star, timed = int(record["t_star"]), 1.0
             if t_hat is None or int(t_hat) > t_star + delta:
                 timing["overrun"] = 1.0
             elif int(t_hat) < t_star - delta:

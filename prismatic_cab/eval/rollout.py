@@ -22,7 +22,8 @@ so the switching rule is judged apart from the policy's control. The policy is q
 episode only while something reads its scores: under ``fs``/``off`` never, under ``cd`` until the
 last switch (the wrapper is one-shot and capped). ``stop_on_success`` ends an episode once every
 sub-task has succeeded and the last one is active: nothing after that can change its E2 outcome
-(banks keep the full horizon).
+(banks keep the full horizon); ``stop_on_first_success`` ends it once sub-task 1 has succeeded (the
+switching-OFF references that give E2 its offline t*).
 """
 
 from __future__ import annotations
@@ -131,7 +132,8 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
                  seed: int = 0, batch_size: int = 8, learnable=None,
                  on_done: Callable[[EpisodeResult, EvalEnv], None] | None = None,
                  make_actor: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
-                 stop_on_success: bool = False, progress: bool = False) -> tuple[list[EpisodeResult], dict]:
+                 stop_on_success: bool = False, stop_on_first_success: bool = False,
+                 progress: bool = False) -> tuple[list[EpisodeResult], dict]:
     """Roll every spec out to its horizon (or, with ``stop_on_success``, until every sub-task succeeded);
     ``on_done`` sees each result as soon as its group ends. ``make_actor(spec, env)`` (called after the
     reset) gives scripted control: its actions are executed, the policy only scores."""
@@ -189,8 +191,9 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
                 frame = r.env.step(r.actor() if r.actor is not None else r.action)
                 if r.reads_scores():   # preprocessing (a JPEG round trip per frame) only for a policy to read
                     r.observe(frame)
-                r.finished = stop_on_success and r.env.active == len(r.spec.tasks) - 1 \
-                    and all(s is not None for s in r.env.first_success)
+                r.finished = (stop_on_success and r.env.active == len(r.spec.tasks) - 1
+                              and all(s is not None for s in r.env.first_success)) \
+                    or (stop_on_first_success and r.env.first_success[0] is not None)
             env_steps += len(live)
         for r in running:
             result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores))

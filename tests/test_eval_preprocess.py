@@ -66,3 +66,26 @@ def test_lossy_recording_stays_close_and_yuv_path_is_the_encoders(tmp_path):
     with av.open(str(lossless)) as c:
         planes = [fr.to_ndarray(format="yuv420p") for fr in c.decode(video=0)]
     assert all(np.array_equal(p, rgb_to_yuv420(f.rgb)) for p, f in zip(planes, frames))
+
+
+def test_kept_swscale_contexts_convert_exactly_as_a_fresh_context_per_frame():
+    """Speed must not change a pixel: the kept contexts (per preprocessing, per thread) against a context built
+    for every frame, over frames of two sizes (swscale must rebuild a kept context when the size changes), from
+    two threads at once, and after a pickle round trip (spawned workers get their own contexts)."""
+    import pickle
+    from concurrent.futures import ThreadPoolExecutor
+
+    from prismatic_cab.data.preprocess import yuv420_to_model_rgb
+
+    rng = np.random.default_rng(0)
+    pictures = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for h, w in [(360, 640)] * 3 + [(180, 320)] * 2
+                + [(360, 640)]]
+    fresh = [yuv420_to_model_rgb(rgb_to_yuv420(p), 64) for p in pictures]   # no reformatter given: a new one each
+    prep = FramePreprocessing(64, jpeg_quality=None)
+    assert all(np.array_equal(prep.from_render(p), f) for p, f in zip(pictures, fresh))
+    assert prep == FramePreprocessing(64, jpeg_quality=None) and "swscale" not in repr(prep)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runs = list(pool.map(lambda _: [prep.from_render(p) for p in pictures * 3], range(4)))
+    assert all(np.array_equal(a, b) for run in runs for a, b in zip(run, fresh * 3))
+    thawed = pickle.loads(pickle.dumps(prep))
+    assert thawed == prep and all(np.array_equal(thawed.from_render(p), f) for p, f in zip(pictures, fresh))

@@ -13,30 +13,62 @@ evaluation (frames decoded from a bank's mp4, or rendered live by an environment
 4. a JPEG round trip at the shards' quality -- training reads JPEG-decoded frames, so evaluation
    does too (``FramePreprocessing.jpeg_quality``; ``None`` skips it, for the builder, which encodes
    the JPEG itself).
+
+A ``FramePreprocessing`` keeps its swscale contexts between frames (``SwscaleContexts``): building a
+context per frame, as ``VideoFrame.reformat`` does, was most of the closed loop's preprocessing time,
+and a kept context converts bit-identically (tested).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 
 import av
 import numpy as np
+from av.video.reformatter import VideoReformatter
 
 #: The recorder's frame size (VPT: 640x360), the source of every picture.
 SOURCE_SIZE: tuple[int, int] = (640, 360)
 
 
-def rgb_to_yuv420(rgb: np.ndarray) -> np.ndarray:
+class SwscaleContexts:
+    """The swscale contexts of one preprocessing, kept between frames, one set per thread.
+
+    A context is not thread-safe (hence per thread: bank scoring decodes in a worker thread) and
+    is not pickled (a spawned worker builds its own). swscale rebuilds a kept context by itself
+    when a frame's size or format changes.
+    """
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def __getstate__(self) -> dict:
+        return {}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__()
+
+    def get(self, purpose: str) -> VideoReformatter:
+        kept = self._local.__dict__.setdefault("kept", {})
+        if purpose not in kept:
+            kept[purpose] = VideoReformatter()
+        return kept[purpose]
+
+
+def rgb_to_yuv420(rgb: np.ndarray, reformatter: VideoReformatter | None = None) -> np.ndarray:
     """(H, W, 3) uint8 RGB -> the (1.5 H, W) yuv420p array an H.264 recorder would store."""
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"expected a uint8 (H, W, 3) RGB frame, got {rgb.dtype} {rgb.shape}")
-    return av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24").reformat(format="yuv420p").to_ndarray()
+    frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
+    return (reformatter or VideoReformatter()).reformat(frame, format="yuv420p").to_ndarray()
 
 
-def yuv420_to_model_rgb(yuv: np.ndarray, frame_size: int) -> np.ndarray:
+def yuv420_to_model_rgb(yuv: np.ndarray, frame_size: int, reformatter: VideoReformatter | None = None) -> np.ndarray:
     """yuv420p array -> (frame_size, frame_size, 3) uint8 RGB, resized by swscale."""
     frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
-    return frame.reformat(width=frame_size, height=frame_size, format="rgb24").to_ndarray()
+    return (reformatter or VideoReformatter()).reformat(frame, width=frame_size, height=frame_size,
+                                                        format="rgb24").to_ndarray()
 
 
 def overlay_cursor(image: np.ndarray, gui_open: bool, cursor_xy, source_size: tuple[int, int] = SOURCE_SIZE) -> None:
@@ -61,6 +93,7 @@ class FramePreprocessing:
 
     frame_size: int = 224
     jpeg_quality: int | None = 90
+    swscale: SwscaleContexts = field(default_factory=SwscaleContexts, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.frame_size, int) and self.frame_size >= 8):
@@ -81,10 +114,11 @@ class FramePreprocessing:
 
     def from_yuv(self, yuv: np.ndarray, gui_open: bool = False, cursor_xy=(0.0, 0.0),
                  source_size: tuple[int, int] = SOURCE_SIZE) -> np.ndarray:
-        image = yuv420_to_model_rgb(yuv, self.frame_size)
+        image = yuv420_to_model_rgb(yuv, self.frame_size, self.swscale.get("to_model_rgb"))
         overlay_cursor(image, gui_open, cursor_xy, source_size)
         return image if self.jpeg_quality is None else jpeg_roundtrip(image, int(self.jpeg_quality))
 
     def from_render(self, rgb: np.ndarray, gui_open: bool = False, cursor_xy=(0.0, 0.0)) -> np.ndarray:
         """A live environment frame (no cursor drawn by the renderer) -> the model's input."""
-        return self.from_yuv(rgb_to_yuv420(rgb), gui_open, cursor_xy, (rgb.shape[1], rgb.shape[0]))
+        yuv = rgb_to_yuv420(rgb, self.swscale.get("to_yuv420"))
+        return self.from_yuv(yuv, gui_open, cursor_xy, (rgb.shape[1], rgb.shape[0]))

@@ -20,7 +20,7 @@ import pytest
 from prismatic_cab.study import pipeline
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish
+from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish, wall_clock
 
 ROOT = Path(__file__).resolve().parents[1]
 CLAIMS = ("(a) CaB-When has the lowest R_worst", "(b) the full kernel beats", "(c) CD cuts Overrun",
@@ -40,6 +40,15 @@ def test_verdict_rule():
     assert better((0.6, [0.5, 0.7]), (0.2, [0.1, 0.3]), lower_is_better=True) == FAILS
     assert better((0.4, [0.2, 0.6]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
     assert better((None, [None, None]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
+
+
+def test_wall_clock_spans_first_start_to_last_finish():
+    stages = {"a": {"started_at": "2026-12-14T02:00:00Z", "finished_at": "2026-12-14T02:30:00Z"},
+              "b": {"started_at": "2026-12-14T02:10:00Z", "finished_at": "2026-12-14T03:15:30Z"},
+              "c": {"started_at": "2026-12-14T02:20:00Z", "finished_at": "2026-12-14T02:40:00Z"}}
+    assert wall_clock(stages).startswith("75.5 min ")   # overlapping stages: not the sum of their seconds
+    stages["c"] = {"finished_at": "2026-12-14T02:40:00Z"}
+    assert wall_clock(stages).startswith("not known") and "for c" in wall_clock(stages)
 
 
 def test_presets_are_validated_and_name_the_field():

@@ -244,6 +244,20 @@ def ablation_section(out: Path, p) -> list[str]:
     return L + [""]
 
 
+def wall_clock(stages: dict[str, dict]) -> str:
+    """First stage's start to the last stage's finish (UTC marker times), or why it is not known."""
+    from datetime import datetime
+
+    times = [(s.get("started_at"), s.get("finished_at")) for s in stages.values()]
+    if not times or any(a is None or b is None for a, b in times):
+        missing = [k for k, s in stages.items() if s.get("started_at") is None or s.get("finished_at") is None]
+        return f"not known (no start/finish time recorded for {', '.join(missing) or 'any stage'})"
+    parse = lambda t: datetime.strptime(t, "%Y-%m-%dT%H:%M:%SZ")  # noqa: E731
+    first, last = min(parse(a) for a, _ in times), max(parse(b) for _, b in times)
+    return (f"{(last - first).total_seconds() / 60:.1f} min from the first stage's start to the last one's finish "
+            "(includes any pause between invocations of a resumed run)")
+
+
 def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None) -> dict:
     e1, e2 = _load(out / "e1" / "results.json"), _load(out / "e2" / "results.json")
     controls = _load(out / "e1_controls" / "eval" / "results.json")
@@ -254,7 +268,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
          f"- command: `{command}`", f"- git commit: `{commit}`",
          "- configuration: [study_config.json](study_config.json)",
          f"- stage seconds summed: {sum(s['seconds'] for s in stages.values()):.1f} s (stages overlap; see the "
-         "start and finish times below)", "",
+         "start and finish times below)", f"- wall clock: {wall_clock(stages)}", "",
          "## Wall time per stage", "",
          "Stages run side by side where their inputs allow (2 cores); seconds are the stage's last invocation "
          "(a stage resumed after a stop counts only its last part; the trainings' own loop times are in the "

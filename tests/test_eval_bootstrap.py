@@ -173,6 +173,10 @@ def test_summarize_e2_entries_cis_and_when_x_how_table():
                                                 [" CD ", " ON "]]
     only_on = summarize_e2([r for r in eps if r["export"] == "cab_on"], bootstrap=50, how={"cab_on": True})
     assert "When (Switching)" not in only_on["table_md"]
+    # two How-OFF exports: a When x How row could not say whose it is, so that table is left out
+    other = [{**r, "export": "hazard"} for r in eps if r["export"] == "cab_off"]
+    mixed = summarize_e2(eps + other, bootstrap=50, how={"cab_off": False, "cab_on": True, "hazard": False})
+    assert "When (Switching)" not in mixed["table_md"] and "| hazard | FS | OFF |" in mixed["table_md"]
 
 
 def test_summarize_e2_single_only_run_has_undefined_composite_rates():

@@ -16,7 +16,8 @@ Choices where the issue is silent (written down here):
   bootstrapped with its own seed-derived replicates (different rollouts are not paired).
 - ``how`` maps an export to True (How-ON) / False (How-OFF); a record's own ``how`` field is used
   when the mapping does not name its export. The When x How table (paper Table 2) is written
-  only when both How variants are present; rows are FS before CD, OFF before ON.
+  only when both How variants are present, each from one export (with several exports per
+  variant its rows could not say whose they are); rows are FS before CD, OFF before ON.
 """
 
 from __future__ import annotations
@@ -101,8 +102,12 @@ def e2_table(entries: Sequence[Mapping]) -> str:
         how = "—" if e["how"] is None else ("ON" if e["how"] else "OFF")
         lines.append(f"| {e['export']} | {_SWITCHING_LABEL.get(e['switching'], e['switching'])} | {how} | "
                      + " | ".join(_cell(e, m, bests[m]) for m in E2_METRICS) + f" | {e['n_episodes']} |")
-    flags = {e["how"] for e in entries if e["switching"] in _SWITCHING_ORDER}
-    if {True, False} <= flags:
+    exports_by_how: dict[bool, set[str]] = {}
+    for e in entries:
+        if e["switching"] in _SWITCHING_ORDER and e["how"] is not None:
+            exports_by_how.setdefault(e["how"], set()).add(e["export"])
+    # one export per How variant, or the rows could not say whose they are
+    if set(exports_by_how) == {True, False} and all(len(v) == 1 for v in exports_by_how.values()):
         rows = sorted((e for e in entries if e["switching"] in _SWITCHING_ORDER and e["how"] is not None),
                       key=lambda e: (_SWITCHING_ORDER[e["switching"]], e["how"]))
         cols = ("composite_sr", "sr2_given_1", "premature", "overrun")

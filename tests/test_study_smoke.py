@@ -20,7 +20,7 @@ import pytest
 from prismatic_cab.study import pipeline
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish, wall_clock
+from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish, scripted_overrun, wall_clock
 
 ROOT = Path(__file__).resolve().parents[1]
 CLAIMS = ("(a) CaB-When has the lowest R_worst", "(b) the full kernel beats", "(c) CD cuts Overrun",
@@ -40,6 +40,18 @@ def test_verdict_rule():
     assert better((0.6, [0.5, 0.7]), (0.2, [0.1, 0.3]), lower_is_better=True) == FAILS
     assert better((0.4, [0.2, 0.6]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
     assert better((None, [None, None]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
+
+
+def test_scripted_claim_c_shows_premature_and_composite_sr_beside_overrun():
+    def entry(switching, overrun, premature, composite):
+        return {"export": "cab", "switching": switching, "overrun": overrun, "premature": premature,
+                "composite_sr": composite, "ci": {"overrun": [overrun, overrun], "premature": [premature, premature],
+                                                  "composite_sr": [composite, composite]}}
+    rows = scripted_overrun({"entries": [entry("fs", 1.0, 0.0, 1.0), entry("cd", 0.0, 0.75, 0.0)]})
+    row = rows["cab"]
+    assert row["verdict"] == HOLDS and row["cd"] == (0.0, [0.0, 0.0]) and row["fs"] == (1.0, [1.0, 1.0])
+    assert row["cd_premature"] == (0.75, [0.75, 0.75])   # the Overrun cut came from switching too early ...
+    assert (row["cd_composite_sr"][0], row["fs_composite_sr"][0]) == (0.0, 1.0)   # ... and cost every composite
 
 
 def test_wall_clock_spans_first_start_to_last_finish():

@@ -97,11 +97,15 @@ def claims(e1: dict, e2: dict) -> list[dict]:
 
 
 def scripted_overrun(results: dict) -> dict[str, dict]:
-    """Per export: Overrun (value, CI) under FS and CD with scripted control, and whether CD cuts it."""
+    """Per export: Overrun (value, CI) under FS and CD with scripted control, and whether CD cuts it; with CD's
+    Premature and both Composite-SRs beside it (an Overrun cut by switching too early is not a better switch)."""
     rows: dict[str, dict] = {}
     for e in results["entries"]:
-        rows.setdefault(e["export"], {})[e["switching"]] = (e.get("overrun"), e.get("ci", {}).get("overrun"))
-    return {m: {**r, "verdict": better(r["cd"], r["fs"], lower_is_better=True)}
+        cells = {m: (e.get(m), e.get("ci", {}).get(m)) for m in ("overrun", "premature", "composite_sr")}
+        rows.setdefault(e["export"], {})[e["switching"]] = cells
+    return {m: {"cd": r["cd"]["overrun"], "fs": r["fs"]["overrun"], "cd_premature": r["cd"]["premature"],
+                "cd_composite_sr": r["cd"]["composite_sr"], "fs_composite_sr": r["fs"]["composite_sr"],
+                "verdict": better(r["cd"]["overrun"], r["fs"]["overrun"], lower_is_better=True)}
             for m, r in rows.items() if "fs" in r and "cd" in r}
 
 
@@ -345,7 +349,9 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     scripted = scripted_overrun(_load(out / "e2_scripted" / "results.json"))
     L += ["", "Claim (c) again under scripted control (the expert acts, so Overrun measures the switch alone; beyond "
           "the paper, same rule):", ""]
-    L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}**" for m, row in scripted.items()]
+    L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}** (CD Premature "
+          f"{_ci(*row['cd_premature'])}; Composite-SR CD {_ci(*row['cd_composite_sr'])} vs FS "
+          f"{_ci(*row['fs_composite_sr'])})" for m, row in scripted.items()]
     L.append("")
     text = "\n".join(L)
     atomic_write_text(out / "report.md", text)

@@ -252,12 +252,12 @@ def wall_clock(stages: dict[str, dict]) -> str:
     """First stage's start to the last stage's finish (UTC marker times), or why it is not known."""
     from datetime import datetime
 
-    times = [(s.get("started_at"), s.get("finished_at")) for s in stages.values()]
-    if not times or any(a is None or b is None for a, b in times):
-        missing = [k for k, s in stages.items() if s.get("started_at") is None or s.get("finished_at") is None]
+    missing = [k for k, s in stages.items() if s.get("started_at") is None or s.get("finished_at") is None]
+    if not stages or missing:
         return f"not known (no start/finish time recorded for {', '.join(missing) or 'any stage'})"
     parse = lambda t: datetime.strptime(t, "%Y-%m-%dT%H:%M:%SZ")  # noqa: E731
-    first, last = min(parse(a) for a, _ in times), max(parse(b) for _, b in times)
+    first = min(parse(s["started_at"]) for s in stages.values())
+    last = max(parse(s["finished_at"]) for s in stages.values())
     return (f"{(last - first).total_seconds() / 60:.1f} min from the first stage's start to the last one's finish "
             "(includes any pause between invocations of a resumed run)")
 

@@ -29,7 +29,8 @@ from prismatic_cab.models.text import ByteTokenizer
 
 ROOT = Path(__file__).parents[1]
 TRAIN = ROOT / "vla_scripts" / "train.py"
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo",
+       "PYTHONFAULTHANDLER": "1"}  # a worker that aborts dumps its Python stacks
 TIMEOUT_S = 300
 
 
@@ -71,8 +72,14 @@ def two_nodes(shards, run_dir, run_id: str, **overrides) -> None:
         for node in nodes:
             if node.poll() is None:
                 node.kill()
-    for node, (_, err) in zip(nodes, outputs):
-        assert node.returncode == 0, err[-3000:]
+    codes = [node.returncode for node in nodes]
+    assert codes == [0, 0], "\n".join(f"--- node {i} (exit {code}) ---\n{_ends(err)}"
+                                       for i, (code, (_, err)) in enumerate(zip(codes, outputs)))
+
+
+def _ends(text: str, head: int = 2000, tail: int = 3000) -> str:
+    """A worker's first lines (what it did) and last lines (how it ended; torchrun's summary is ~2,500 chars)."""
+    return text if len(text) <= head + tail else f"{text[:head]}\n[...]\n{text[-tail:]}"
 
 
 def test_two_nodes_take_the_same_steps_as_one_node(demo_shards, tmp_path):

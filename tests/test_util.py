@@ -1,8 +1,12 @@
-"""Atomic writes keep the old file when a write fails; rank-aware logging stays quiet off rank 0."""
+"""Atomic writes keep the old file when a write fails; rank-aware logging stays quiet off rank 0; an entry
+point that started a process group ends after its exit handlers, without interpreter finalization."""
 
 from __future__ import annotations
 
 import logging
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -42,3 +46,46 @@ def test_overwatch_logs_on_rank_zero_only(monkeypatch, caplog):
         log.info("shown")
     messages = [r.getMessage() for r in caplog.records]
     assert messages == ["[rank 1] shown everywhere", "shown"]
+
+
+# --- ending an entry point that started a process group (util.cli, finalize=False) -----------------------
+EXIT_SCRIPT = """
+import atexit, sys
+from prismatic_cab.util.cli import run_cli
+
+class Finalized:  # a module global: only interpreter finalization destroys it
+    def __del__(self):
+        sys.stderr.write("finalized")
+
+KEEP = Finalized()
+
+def main(argv):
+    atexit.register(lambda: open(argv[0], "w").write("handler ran"))
+    sys.stdout.write("summary, not yet flushed")
+    if argv[1] == "refuse":
+        raise ValueError("bad field")
+    if argv[1] == "crash":
+        raise RuntimeError("boom")
+
+run_cli(main, sys.argv[1:], finalize=False)
+print("after run_cli")
+"""
+
+
+@pytest.mark.parametrize("case, code", [("ok", 0), ("refuse", 2), ("crash", 1)])
+def test_an_entry_point_ends_after_its_exit_handlers_without_finalization(tmp_path, case, code):
+    """Exit handlers ran and stdout is flushed; the interpreter is not finalized (``Finalized.__del__``
+    never runs) except after an unexpected exception, which propagates as usual."""
+    script, marker = tmp_path / "entry.py", tmp_path / "marker.txt"
+    script.write_text(EXIT_SCRIPT)
+    env = {"PYTHONPATH": str(Path(__file__).parents[1]), "PATH": "/usr/bin:/bin"}
+    proc = subprocess.run([sys.executable, str(script), str(marker), case], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert proc.returncode == code, proc.stderr
+    assert proc.stdout == "summary, not yet flushed"  # flushed, and nothing after run_cli ran
+    assert marker.read_text() == "handler ran"
+    assert ("finalized" in proc.stderr) == (case == "crash")
+    if case == "refuse":
+        assert proc.stderr.splitlines()[0] == "error: bad field"
+    if case == "crash":
+        assert "RuntimeError: boom" in proc.stderr

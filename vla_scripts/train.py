@@ -36,4 +36,4 @@ def main(argv: Sequence[str]) -> dict:
 
 
 if __name__ == "__main__":
-    run_cli(main, sys.argv[1:])
+    run_cli(main, sys.argv[1:], finalize=False)  # it starts a process group: see util.cli

@@ -4,7 +4,7 @@ Entry points that start a process group end with ``finalize=False``: torch keeps
 alive after ``destroy_process_group`` (C++ references held by the DTensor / FSDP machinery, beyond
 Python's reach), so their threads are torn down during interpreter finalization and C++ static
 destruction, a known way for a finished process to abort (pytorch#65231: "terminate called without an
-active exception"; seen once here as SIGABRT in a finished two-node HSDP run in CI). Such a process runs
+active exception"; the likely cause of one SIGABRT of a two-node HSDP worker in CI). Such a process runs
 its exit handlers while the interpreter is whole, flushes, and ends without finalization.
 """
 

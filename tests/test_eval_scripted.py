@@ -139,3 +139,21 @@ def test_e2_times_switches_against_the_offline_t_star_of_a_switching_off_referen
     monkeypatch.setattr(e2_module, "run_episodes", lambda _p, todo, *a, **k: (todo and pytest.fail("rerun"), {}))
     (again,), _ = run_e2([str(export)], tmp_path / "e2", **kw)
     assert again["t_star"] == t_star
+
+
+def test_a_results_folder_refuses_other_weights_under_the_same_name_naming_the_file(export, tmp_path):
+    """Episodes and switching-OFF references of an export name pin its weights: a retrained export under
+    that name is refused (not mixed in), naming the file that holds the older episodes."""
+    from prismatic_cab.eval import e2 as e2_module
+
+    kw = {"calibration": None, "switching": ["fs"], "tasks": ["+".join(COMPOSITE)], "episodes_per_task": 1,
+          "horizon": 8, "videos_per_task": 0, "control": "scripted"}
+    out = tmp_path / "e2"
+    run_e2([str(export)], out, **kw)
+    retrained = make_export(tmp_path / "retrained" / "cab", tiny_config("how-on"), seed=1)
+    with pytest.raises(ValueError, match=f"{e2_module.EPISODES_FILE}: episodes of 'cab' were run with other"):
+        run_e2([str(retrained)], out, **kw)
+    (out / e2_module.EPISODES_FILE).unlink()   # only the references are left from the old weights
+    with pytest.raises(ValueError, match=f"{e2_module.REFERENCE_FILE}: episodes of 'cab' were run with other"):
+        run_e2([str(retrained)], out, **kw)
+    assert len(run_e2([str(export)], out, **kw)[0]) == 1   # the original weights resume in the same folder

@@ -135,11 +135,12 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
         sha = policy.weights_sha256
-        stale = sorted({r["key"].split("|")[0] for r in finished + references
-                        if r["export"] == policy.name and r.get("export_sha256") != sha})
-        if stale:
-            raise ValueError(f"{path}: episodes of {stale[0]!r} were run with other weights than {export} "
-                             f"(sha256 {sha[:12]}...); use another --out to evaluate this export")
+        for file, recs in ((path, finished), (ref_path, references)):
+            stale = sorted({r["key"].split("|")[0] for r in recs
+                            if r["export"] == policy.name and r.get("export_sha256") != sha})
+            if stale:
+                raise ValueError(f"{file}: episodes of {stale[0]!r} were run with other weights than {export} "
+                                 f"(sha256 {sha[:12]}...); use another --out to evaluate this export")
         method = policy.method_names((readout,))[0]
         try:
             rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \

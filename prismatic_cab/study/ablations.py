@@ -16,7 +16,7 @@ from pathlib import Path
 
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands
-from prismatic_cab.study.stages import _e2_cmd, _train_all, chosen_setting
+from prismatic_cab.study.stages import chosen_setting, e2_command, train_all
 from prismatic_cab.util.io import atomic_write_text
 
 ABLATED = "cab"        # the method every ablation row retrains
@@ -29,8 +29,8 @@ def _dir(out: Path) -> Path:
 
 def stage_ablation_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     _, chosen = chosen_setting(out, p)
-    trained = _train_all("ablation_train", out, p, [(row, ABLATED, _dir(out) / "train" / row, (*chosen, *args))
-                                                    for row, args in p.ablations])
+    trained = train_all("ablation_train", out, p, [(row, ABLATED, _dir(out) / "train" / row, (*chosen, *args))
+                                                   for row, args in p.ablations])
     return trained["commands"], trained["runs"]
 
 
@@ -82,8 +82,8 @@ def stage_ablation_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]
     root = _dir(out)
     cmds = []
     for row, _ in p.ablations:
-        cmds.append((row, _e2_cmd(out, p, f"ablations/e2/{row}", (row,), list(p.e2_composites),
-                                  p.e2_episodes_per_task, "[cd]", exports=[root / "exports" / row],
-                                  calibration=root / "e1_parts" / row / "calibration.json")))
+        cmds.append((row, e2_command(out, p, f"ablations/e2/{row}", (row,), list(p.e2_composites),
+                                     p.e2_episodes_per_task, "[cd]", exports=[root / "exports" / row],
+                                     calibration=root / "e1_parts" / row / "calibration.json")))
     run_commands("ablation_e2", out, cmds, 2)
     return [c for _, c in cmds], {"rows": [row for row, _ in p.ablations]}

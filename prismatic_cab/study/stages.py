@@ -57,7 +57,7 @@ def _train_cmd(p: StudyPreset, method: str, run_dir: Path, data_root: Path, over
             "--data.num_workers", str(p.loader_workers), *overrides, *resume]
 
 
-def _train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, Path, tuple[str, ...]]]) -> dict:
+def train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, Path, tuple[str, ...]]]) -> dict:
     """Train ``(name, method, run_dir, overrides)`` runs not yet marked done; each run's summary by name."""
     todo = [(name, _train_cmd(p, method, run_dir, out / "data" / "shards", overrides))
             for name, method, run_dir, overrides in runs if not (run_dir / ".done").exists()]
@@ -84,8 +84,8 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     the study's dev bank is seed 0): the rule is calibrated on bank 1 and F1 measured on bank 2.
     """
     sel = out / "select"
-    trained = _train_all("select", out, p, [(name, SWEEP_METHOD, sel / "train" / name, args)
-                                            for name, args in p.sweep])
+    trained = train_all("select", out, p, [(name, SWEEP_METHOD, sel / "train" / name, args)
+                                           for name, args in p.sweep])
     names = [name for name, _ in p.sweep]
     exports = [(name, [PY, str(SCRIPTS / "export.py"), "--checkpoint",
                        str(sel / "train" / name / "checkpoints" / "latest"), "--out", str(sel / "exports" / name)])
@@ -114,7 +114,7 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
 
 def stage_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     name, overrides = chosen_setting(out, p)
-    trained = _train_all("train", out, p, [(m, m, train_dir(out, p, m), overrides) for m in METHODS])
+    trained = train_all("train", out, p, [(m, m, train_dir(out, p, m), overrides) for m in METHODS])
     return trained["commands"], {"setting": name, "overrides": list(overrides), **trained["runs"]}
 
 
@@ -199,9 +199,9 @@ def stage_e1_controls(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]
     return [cmd], {"results": str(ctrl / "eval" / "results.json"), "score_files": info}
 
 
-def _e2_cmd(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], tasks: list[str], episodes: int,
-            switching: str, extra: tuple[str, ...] = (), exports: list[Path] | None = None,
-            calibration: Path | None = None) -> list[str]:
+def e2_command(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], tasks: list[str], episodes: int,
+               switching: str, extra: tuple[str, ...] = (), exports: list[Path] | None = None,
+               calibration: Path | None = None) -> list[str]:
     """``evaluate.py --mode e2`` of ``methods`` (exports: ``out/exports/<method>`` unless given); a CD run switches
     by ``calibration`` (default: the study's ``e1/calibration.json``)."""
     exports = exports or [out / "exports" / m for m in methods]
@@ -216,7 +216,7 @@ def _e2_cmd(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], ta
 
 def stage_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     """Learned control on composites: When (FS / CD) x How (CaB-When = OFF, CaB = ON), the paper's Table 2."""
-    cmd = _e2_cmd(out, p, "e2", BPT_METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]")
+    cmd = e2_command(out, p, "e2", BPT_METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]")
     res = run_commands("e2", out, [("e2", cmd)], 1)["e2"]
     return [cmd], {"table": str(out / "e2" / "table.md"), "episodes": res.get("episodes"), "speed": res.get("speed")}
 
@@ -226,16 +226,16 @@ def stage_e2_single(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     from prismatic_cab.data.tasks import TASKS  # the registry only (no torch)
 
     singles = list(p.e2_single_tasks) or sorted(t for t, task in TASKS.items() if task.single)
-    cmd = _e2_cmd(out, p, "e2_single", METHODS, singles, p.e2_single_episodes_per_task, "[fs]",
-                  ("--batch_size", "32"))   # one policy call steps 32 episodes: the tiny model's cost is per call
+    cmd = e2_command(out, p, "e2_single", METHODS, singles, p.e2_single_episodes_per_task, "[fs]",
+                     ("--batch_size", "32"))   # one policy call steps 32 episodes: the tiny model's cost is per call
     res = run_commands("e2_single", out, [("e2_single", cmd)], 1)["e2_single"]
     return [cmd], {"tasks": len(singles), "episodes": res.get("episodes"), "speed": res.get("speed")}
 
 
 def stage_e2_scripted(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     """Scripted control (beyond the paper): the expert acts, each method's calibrated wrapper switches."""
-    cmd = _e2_cmd(out, p, "e2_scripted", METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]",
-                  ("--control", "scripted", "--expert_noise", str(p.scripted_noise)))
+    cmd = e2_command(out, p, "e2_scripted", METHODS, list(p.e2_composites), p.e2_episodes_per_task, "[fs, cd]",
+                     ("--control", "scripted", "--expert_noise", str(p.scripted_noise)))
     res = run_commands("e2_scripted", out, [("e2_scripted", cmd)], 1)["e2_scripted"]
     return [cmd], {"episodes": res.get("episodes"), "speed": res.get("speed")}
 

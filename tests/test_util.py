@@ -50,7 +50,7 @@ def test_overwatch_logs_on_rank_zero_only(monkeypatch, caplog):
 
 # --- ending an entry point that started a process group (util.cli, finalize=False) -----------------------
 EXIT_SCRIPT = """
-import atexit, sys
+import atexit, sys, threading, time
 from prismatic_cab.util.cli import run_cli
 
 class Finalized:  # a module global: only interpreter finalization destroys it
@@ -60,7 +60,9 @@ class Finalized:  # a module global: only interpreter finalization destroys it
 KEEP = Finalized()
 
 def main(argv):
-    atexit.register(lambda: open(argv[0], "w").write("handler ran"))
+    atexit.register(lambda: open(argv[0], "a").write("handler ran"))
+    late = lambda: (time.sleep(0.3), open(argv[0], "a").write("thread done, "))
+    threading.Thread(target=late).start()   # a non-daemon thread: a normal exit waits for it
     sys.stdout.write("summary, not yet flushed")
     if argv[1] == "refuse":
         raise ValueError("bad field")
@@ -74,7 +76,7 @@ print("after run_cli")
 
 @pytest.mark.parametrize("case, code", [("ok", 0), ("refuse", 2), ("crash", 1)])
 def test_an_entry_point_ends_after_its_exit_handlers_without_finalization(tmp_path, case, code):
-    """Exit handlers ran and stdout is flushed; the interpreter is not finalized (``Finalized.__del__``
+    """Non-daemon threads were waited for, exit handlers ran and stdout is flushed; the interpreter is not finalized (``Finalized.__del__``
     never runs) except after an unexpected exception, which propagates as usual."""
     script, marker = tmp_path / "entry.py", tmp_path / "marker.txt"
     script.write_text(EXIT_SCRIPT)
@@ -83,7 +85,7 @@ def test_an_entry_point_ends_after_its_exit_handlers_without_finalization(tmp_pa
                           env=env, timeout=60)
     assert proc.returncode == code, proc.stderr
     assert proc.stdout == "summary, not yet flushed"  # flushed, and nothing after run_cli ran
-    assert marker.read_text() == "handler ran"
+    assert marker.read_text() == "thread done, handler ran"
     assert ("finalized" in proc.stderr) == (case == "crash")
     if case == "refuse":
         assert proc.stderr.splitlines()[0] == "error: bad field"

@@ -14,6 +14,7 @@ import atexit
 import gc
 import os
 import sys
+import threading
 from typing import Callable, NoReturn, Sequence
 
 
@@ -35,10 +36,12 @@ def run_cli(main: Callable[[Sequence[str]], object], argv: Sequence[str], *, fin
 
 
 def exit_without_finalizing(code: int) -> NoReturn:
-    """Run what Python runs at a normal exit (garbage with finalizers, atexit handlers, which include
-    ``logging.shutdown``; flushed stdio), then end the process at once with ``code``."""
-    gc.collect()
+    """Run what Python runs at a normal exit, in its order (wait for non-daemon threads and executors, then
+    the atexit handlers, which include ``logging.shutdown``; garbage with finalizers; flushed stdio), then
+    end the process at once with ``code``."""
+    threading._shutdown()  # what interpreter shutdown calls first: joins non-daemon threads, executor hooks
     atexit._run_exitfuncs()
+    gc.collect()
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
     os._exit(code)

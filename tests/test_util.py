@@ -76,8 +76,9 @@ print("after run_cli")
 
 @pytest.mark.parametrize("case, code", [("ok", 0), ("refuse", 2), ("crash", 1)])
 def test_an_entry_point_ends_after_its_exit_handlers_without_finalization(tmp_path, case, code):
-    """Non-daemon threads were waited for, exit handlers ran and stdout is flushed; the interpreter is not finalized (``Finalized.__del__``
-    never runs) except after an unexpected exception, which propagates as usual."""
+    """Non-daemon threads were waited for, exit handlers ran and stdout is flushed; the interpreter is not
+    finalized (``Finalized.__del__`` never runs) except after an unexpected exception, which propagates
+    as usual."""
     script, marker = tmp_path / "entry.py", tmp_path / "marker.txt"
     script.write_text(EXIT_SCRIPT)
     env = {"PYTHONPATH": str(Path(__file__).parents[1]), "PATH": "/usr/bin:/bin"}

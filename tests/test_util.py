@@ -96,8 +96,9 @@ def test_an_entry_point_ends_after_its_exit_handlers_without_finalization(tmp_pa
 
 def test_every_script_that_starts_a_process_group_ends_without_finalization():
     scripts = Path(__file__).parents[1] / "vla_scripts"
-    starting = [p for p in sorted(scripts.glob("*.py"))
-                if "init_distributed(" in p.read_text() or "init_process_group(" in p.read_text()]
-    assert {p.name for p in starting} >= {"train.py", "bench_train.py", "bench_load.py", "gpu_check.py"}
-    for path in starting:
-        assert "run_cli(main, sys.argv[1:], finalize=False)" in path.read_text(), path.name
+    sources = {p.name: p.read_text() for p in sorted(scripts.glob("*.py"))}
+    starting = {name: src for name, src in sources.items()
+                if "init_distributed(" in src or "init_process_group(" in src}
+    assert set(starting) >= {"train.py", "bench_train.py", "bench_load.py", "gpu_check.py"}
+    for name, src in starting.items():
+        assert "run_cli(main, sys.argv[1:], finalize=False)" in src, name

@@ -119,7 +119,8 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     path, ref_path = out / EPISODES_FILE, out / REFERENCE_FILE
     finished, references = read_finished(path), read_finished(ref_path)
     done = {r["key"] for r in finished + references}
-    for file, recs in ((path, finished), (ref_path, references)):
+    held = ((path, finished), (ref_path, references))   # each results file with the records read from it
+    for file, recs in held:
         other = sorted({r.get("control", "learned") for r in recs} - {control})
         if other:
             raise ValueError(f"{file}: holds episodes under {other[0]} control, this run is {control}; "
@@ -135,7 +136,7 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     for i, export in enumerate(exports):
         policy = EvalPolicy.load(export, names[i] if names else None)
         sha = policy.weights_sha256
-        for file, recs in ((path, finished), (ref_path, references)):
+        for file, recs in held:
             stale = sorted({r["key"].split("|")[0] for r in recs
                             if r["export"] == policy.name and r.get("export_sha256") != sha})
             if stale:

@@ -1,11 +1,58 @@
-"""Atomic writes: a file either has its old content or its complete new content, never half of it."""
+"""Atomic writes: a file either has its old content or its complete new content, never half of it.
+
+A full disk is a refusal, not a traceback: ``OSError`` ENOSPC (or EDQUOT, a full quota) from any
+writer here becomes ``DiskFullError`` (a ``ValueError``: one ``error:`` line, exit code 2) naming the
+file, the folder and the free space left there, after the writer has undone what it wrote (the
+temporary file removed; an append cut back to its old length, so a resume never sees half a line).
+``disk_full`` builds the same error for other writers (the bank builder's recordings).
+"""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
+
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+
+
+class DiskFullError(ValueError):
+    """A write that did not fit on its disk (nothing half-written is left under a final name)."""
+
+
+def is_disk_full(err: BaseException) -> bool:
+    return isinstance(err, OSError) and err.errno in NO_SPACE
+
+
+def free_bytes(path: str | Path) -> int | None:
+    """Free bytes on the filesystem of ``path`` (its nearest existing ancestor), None if that cannot be read."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return shutil.disk_usage(p).free
+    except OSError:
+        return None
+
+
+def disk_full(path: str | Path, what: str = "could not be written", folder: str | Path | None = None) -> DiskFullError:
+    """The one-line refusal for a write to ``path`` (in ``folder``, default its parent) that hit a full disk."""
+    path = Path(path)
+    folder = path.parent if folder is None else Path(folder)
+    free = free_bytes(folder)
+    left = "unknown" if free is None else f"{free / 1e6:.1f} MB"
+    return DiskFullError(f"{path} {what}: no space left on the disk of {folder} ({left} free); free some "
+                         f"space there (or pick another folder) and rerun")
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """``os.write`` until every byte is written (a write may be partial)."""
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -13,13 +60,16 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+        try:
+            _write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        if is_disk_full(err):
+            raise disk_full(path) from None
         raise
     return path
 
@@ -33,11 +83,26 @@ def atomic_write_json(path: str | Path, obj: object) -> Path:
 
 
 def append_text(path: str | Path, text: str) -> Path:
-    """Append ``text`` in one write and fsync it, so a killed writer leaves at most one cut last line."""
+    """Append ``text`` in one write and fsync it, so a killed writer leaves at most one cut last line.
+
+    A full disk cuts the file back to its length before the append (so no half line stays in the
+    middle of it) and raises ``DiskFullError``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        size = os.fstat(fd).st_size
+        try:
+            _write_all(fd, text.encode("utf-8"))
+            os.fsync(fd)
+        except OSError as err:
+            if not is_disk_full(err):
+                raise
+            try:
+                os.ftruncate(fd, size)
+            except OSError:
+                pass  # the refusal below still names the file; a resume cuts a torn last line itself
+            raise disk_full(path) from None
+    finally:
+        os.close(fd)
     return path

@@ -20,27 +20,88 @@ the same way; they are run once per export and shared by its switching modes.
 ``expert_noise``) acts and follows the active sub-instruction; the export only supplies the
 completion scores that the CD wrapper switches by. A folder holds one control: records of the
 other are refused on resume.
+
+**A folder is keyed by everything that changes a result.** An episode's key
+(``name|mode|tasks|i``) says which episode it is; its ``settings`` say what produced it:
+``SETTINGS`` = the export's weights and config (sha256 from its manifest), the calibration
+file's sha256 and the readout (CD episodes only: FS episodes and the references read no rule,
+so they store null), the horizon actually run (``--horizon`` or the paper's T_max), ``--seed``,
+``--greedy``, ``--stride``, ``--batch_size`` (episodes of one group share a sampling generator),
+the control, the expert noise (scripted control only, else null) and the environment. Why: a rerun
+with ``--horizon 40`` into a folder of 60-step episodes stepped nothing and reported the old
+episodes as the new result. Every record already in the folder must have been produced with this
+run's settings (those of its export, when this run evaluates that export, and the CD-only ones when
+this run has CD): then finished episodes are resumed and new tasks, exports or modes are added;
+otherwise the run is refused before anything is written, naming the file, line and first differing
+setting, and ``overwrite=True`` (``--overwrite true``) starts afresh: the E2 files there
+(``E2_ARTIFACTS``) are moved aside and deleted once the new run has succeeded (moved back if it is
+refused or fails). A line that is not a record (no ``key``, no ``settings``: written before
+settings were recorded) or a key listed twice (two writers) is refused the same way.
+
+The folder is held (``util/folder_lock.hold_output_folder``) while it is written: a second E2 run
+into it is refused naming the holder's host and pid. A full disk while appending a record is one
+line naming the folder and its free space; recordings of unfinished episodes are dropped (no
+``.tmp`` left) and a rerun resumes.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from prismatic_cab.data.tasks import COMPOSITES, TASKS
 from prismatic_cab.eval.calibration import CalibrationFile
-from prismatic_cab.eval.envs import TestbedEnv
+from prismatic_cab.eval.envs import TestbedEnv, horizon_for
 from prismatic_cab.eval.learnable_readout import LearnableReadout
 from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
+from prismatic_cab.eval.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
 from prismatic_cab.sim.seeds import episode_seed
+from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import append_text
 
 EPISODES_FILE = "episodes.jsonl"
 REFERENCE_FILE = "reference.jsonl"
 ENVIRONMENTS = ("testbed", "minestudio")
 CONTROLS = ("learned", "scripted")
+#: what produced a record (its ``settings``), in the order a refusal names the first difference
+SETTINGS = ("export_sha256", "export_config_sha256", "calibration_sha256", "readout", "horizon", "seed", "greedy",
+            "stride", "batch_size", "control", "expert_noise", "env")
+EXPORT_SETTINGS = ("export_sha256", "export_config_sha256")   # compared when this run evaluates the record's export
+CD_SETTINGS = ("calibration_sha256", "readout")                # read by CD episodes only (null in the others)
+#: fields every record line must have
+RECORD_FIELDS = ("key", "export", "switching", "tasks", "seed", "first_success", "settings")
+#: what an E2 run writes into its folder, and so what ``--overwrite true`` deletes (nothing else is touched)
+E2_ARTIFACTS = (EPISODES_FILE, REFERENCE_FILE, "results.json", "table.md", "speed.json", "videos")
+OVERWRITTEN = ".e2_overwritten"   # where --overwrite true keeps the old E2 files until the new run has succeeded
+
+
+@dataclass(frozen=True)
+class ExportIdentity:
+    """An export as its records name it, read from its manifest before any policy is loaded."""
+
+    path: str
+    name: str
+    weights_sha256: str
+    config_sha256: str
+
+    @classmethod
+    def read(cls, export: str, name: str | None) -> ExportIdentity:
+        manifest = Path(export) / "manifest.json"
+        if not manifest.is_file():
+            raise ValueError(f"exports: {export} is not an export folder (no manifest.json; write one with "
+                             "vla_scripts/export.py)")
+        try:
+            data = json.loads(manifest.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{manifest}: not valid JSON ({err})") from None
+        missing = [k for k in ("sha256", "config_sha256") if not isinstance(data, dict) or k not in data]
+        if missing:
+            raise ValueError(f"{manifest}: missing field(s) {missing} (re-export with vla_scripts/export.py)")
+        return cls(str(export), name or Path(export).resolve().name, data["sha256"], data["config_sha256"])
 
 
 def resolve_task_sets(tasks: str | list) -> list[tuple[str, ...]]:
@@ -72,18 +133,32 @@ def plan_episodes(name: str, switching: str, task_sets: list[tuple[str, ...]], e
 
 
 def read_finished(path: Path) -> list[dict]:
-    """Finished episode records; a torn last line (a run killed mid-write) is cut off the file."""
+    """Finished episode records (line i+1 is record i); a torn last line (a run killed mid-write) is cut off
+    the file. A line that is not a record with every ``RECORD_FIELDS`` field, or a key listed twice (two
+    writers appended), is refused naming ``file:line``."""
     if not path.is_file():
         return []
     data = path.read_bytes()
-    records, good = [], 0
+    records, good, lines = [], 0, {}
     for line in data.splitlines(keepends=True):
         if not line.endswith(b"\n"):
             break
+        n = len(records) + 1
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: line {len(records) + 1} is not JSON ({err})") from None
+            raise ValueError(f"{path}: line {n} is not JSON ({err})") from None
+        missing = [k for k in RECORD_FIELDS if not isinstance(record, dict) or k not in record]
+        if missing:
+            raise ValueError(f"{path}:{n}: not an E2 record (no {missing[0]!r} field; expected one JSON object "
+                             f"per line with {list(RECORD_FIELDS)}, as this evaluation writes them); use "
+                             f"--overwrite true to start {path.parent} afresh, or another --out")
+        if record["key"] in lines:
+            raise ValueError(f"{path}:{n}: episode {record['key']!r} is already on line {lines[record['key']]} "
+                             f"(two runs appended to this folder); use --overwrite true to start {path.parent} "
+                             "afresh, or another --out")
+        lines[record["key"]] = n
+        records.append(record)
         good += len(line)
     if good < len(data):
         with open(path, "r+b") as f:
@@ -95,12 +170,13 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
            tasks: str | list = "single", episodes_per_task: int = 10, names: list[str] | None = None,
            readout: str = "full", stride: int = 4, greedy: bool = False, seed: int = 0, batch_size: int = 8,
            videos_per_task: int = 2, horizon: int | None = None, env: str = "testbed",
-           control: str = "learned", expert_noise: float = 0.0,
+           control: str = "learned", expert_noise: float = 0.0, overwrite: bool = False,
            progress: bool | None = None) -> tuple[list[dict], dict]:
     """Run (or resume) every (export, switching) pair; returns all episode records and the measured speeds.
 
     ``horizon`` shortens T_max (600 single / 1800 composite) for smoke runs only. ``env`` is
     ``testbed`` (videos are recorded) or ``minestudio`` (the real game; see ``minestudio_env``).
+    ``overwrite`` replaces the folder's E2 files (``E2_ARTIFACTS``); they are kept until this run succeeds.
     """
     if env not in ENVIRONMENTS:
         raise ValueError(f"env: expected one of {list(ENVIRONMENTS)}, got {env!r}")
@@ -115,33 +191,135 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     calib = CalibrationFile.load(calibration) if calibration else None
     if "cd" in switching and calib is None:
         raise ValueError("switching 'cd' needs --calibration (the calibration.json written by --mode e1)")
+    identities = [ExportIdentity.read(e, names[i] if names else None) for i, e in enumerate(exports)]
+    taken = {}
+    for ident in identities:
+        if ident.name in taken:
+            raise ValueError(f"exports: {taken[ident.name]} and {ident.path} are both named {ident.name!r} (their "
+                             "episodes would share keys); give --names")
+        taken[ident.name] = ident.path
+    run = _RunSettings(calibration_sha256=hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
+                       if calibration else None, readout=readout, horizon=horizon, seed=seed, greedy=greedy,
+                       stride=stride, batch_size=batch_size, control=control, expert_noise=expert_noise, env=env,
+                       switching=tuple(switching), exports={i.name: i for i in identities})
     out.mkdir(parents=True, exist_ok=True)
-    path, ref_path = out / EPISODES_FILE, out / REFERENCE_FILE
-    finished, references = read_finished(path), read_finished(ref_path)
+    with hold_output_folder(out):
+        path, ref_path = out / EPISODES_FILE, out / REFERENCE_FILE
+        aside = _set_aside(out) if overwrite else None
+        try:
+            finished, references = read_finished(path), read_finished(ref_path)
+            for file, recs in ((path, finished), (ref_path, references)):
+                for n, record in enumerate(recs, 1):
+                    run.check(record, file, n, out)
+            result = _run_held(exports, identities, out, path, ref_path, finished, references, run, calib,
+                               calibration, task_sets, episodes_per_task, videos_per_task, progress)
+        except BaseException:
+            if aside is not None:   # a refused (or failed) --overwrite run leaves the old results as they were
+                _remove_artifacts(out)
+                for name in E2_ARTIFACTS:
+                    if (aside / name).exists() or (aside / name).is_symlink():
+                        (aside / name).rename(out / name)
+                aside.rmdir()
+            raise
+        if aside is not None:
+            shutil.rmtree(aside)
+        return result
+
+
+def _remove_artifacts(folder: Path) -> None:
+    for name in E2_ARTIFACTS:
+        target = folder / name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        else:
+            target.unlink(missing_ok=True)
+
+
+def _set_aside(out: Path) -> Path:
+    """``--overwrite true``: move the folder's E2 files into ``OVERWRITTEN`` (deleted once this run succeeds,
+    moved back if it fails); the leftovers of an earlier overwrite that was killed are deleted first."""
+    aside = out / OVERWRITTEN
+    if aside.exists():
+        shutil.rmtree(aside)
+    aside.mkdir()
+    for name in E2_ARTIFACTS:
+        if (out / name).exists() or (out / name).is_symlink():
+            (out / name).rename(aside / name)
+    return aside
+
+
+@dataclass(frozen=True)
+class _RunSettings:
+    """This run's settings, and the ``settings`` of each record it writes (``SETTINGS``)."""
+
+    calibration_sha256: str | None
+    readout: str
+    horizon: int | None
+    seed: int
+    greedy: bool
+    stride: int
+    batch_size: int
+    control: str
+    expert_noise: float
+    env: str
+    switching: tuple[str, ...]
+    exports: dict
+
+    def of(self, export: ExportIdentity, mode: str, tasks: tuple[str, ...]) -> dict:
+        cd = mode == "cd"
+        return {"export_sha256": export.weights_sha256, "export_config_sha256": export.config_sha256,
+                "calibration_sha256": self.calibration_sha256 if cd else None, "readout": self.readout if cd else None,
+                "horizon": self.horizon or horizon_for(tasks), "seed": self.seed, "greedy": self.greedy,
+                "stride": self.stride, "batch_size": self.batch_size, "control": self.control,
+                "expert_noise": self.expert_noise if self.control == "scripted" else None, "env": self.env}
+
+    def check(self, record: dict, file: Path, line: int, out: Path) -> None:
+        """Refuse ``record`` (line ``line`` of ``file``) unless this run would have produced it the same way."""
+        held = record["settings"]
+        missing = [k for k in SETTINGS if not isinstance(held, dict) or k not in held]
+        if missing:
+            raise ValueError(f"{file}:{line}: the record's settings have no {missing[0]!r} (written before E2 "
+                             f"recorded every setting); use --overwrite true to start {out} afresh, or another --out")
+        export = self.exports.get(record["export"])
+        want = self.of(export if export is not None else ExportIdentity("", "", "", ""), record["switching"],
+                       tuple(record["tasks"]))
+        for field in SETTINGS:
+            if (field in EXPORT_SETTINGS and export is None) or (field in CD_SETTINGS and "cd" not in self.switching):
+                continue   # another export's identity, or a rule this run does not switch by
+            if held[field] == want[field]:
+                continue
+            again = f"use another --out (or --overwrite true to start {out} afresh)"
+            if field == "control":
+                raise ValueError(f"{file}: holds episodes under {held[field]} control, this run is {want[field]}; "
+                                 f"{again}")
+            if field == "export_sha256":
+                raise ValueError(f"{file}: episodes of {record['export']!r} were run with other weights than "
+                                 f"{export.path} (sha256 {want[field][:12]}...); {again}")
+            raise ValueError(f"{file}:{line}: episode {record['key']!r} was run with {field} {held[field]!r}, this "
+                             f"run has {want[field]!r}; rerun with the same settings to resume, --overwrite true "
+                             f"to start {out} afresh, or another --out")
+
+
+def _run_held(exports, identities, out, path, ref_path, finished, references, run, calib, calibration, task_sets,
+              episodes_per_task, videos_per_task, progress) -> tuple[list[dict], dict]:
+    """``run_e2`` once the folder is held and every record in it matches ``run``."""
     done = {r["key"] for r in finished + references}
-    held = ((path, finished), (ref_path, references))   # each results file with the records read from it
-    for file, recs in held:
-        other = sorted({r.get("control", "learned") for r in recs} - {control})
-        if other:
-            raise ValueError(f"{file}: holds episodes under {other[0]} control, this run is {control}; "
-                             "use another --out")
+    env, control, stride, greedy, seed, batch_size = run.env, run.control, run.stride, run.greedy, run.seed, \
+        run.batch_size
+    horizon, switching, readout = run.horizon, run.switching, run.readout
     composites = [ts for ts in task_sets if len(ts) > 1]
     make_actor = None
     if control == "scripted":
         from prismatic_cab.sim.experts import make_expert
 
         def make_actor(spec, env):
-            return make_expert(env.env, seed=spec.seed, noise=expert_noise)
+            return make_expert(env.env, seed=spec.seed, noise=run.expert_noise)
     stats, requested = {}, set()
-    for i, export in enumerate(exports):
-        policy = EvalPolicy.load(export, names[i] if names else None)
-        sha = policy.weights_sha256
-        for file, recs in held:
-            stale = sorted({r["key"].split("|")[0] for r in recs
-                            if r["export"] == policy.name and r.get("export_sha256") != sha})
-            if stale:
-                raise ValueError(f"{file}: episodes of {stale[0]!r} were run with other weights than {export} "
-                                 f"(sha256 {sha[:12]}...); use another --out to evaluate this export")
+    for export, ident in zip(exports, identities):
+        policy = EvalPolicy.load(export, ident.name)
+        if policy.weights_sha256 != ident.weights_sha256:
+            raise ValueError(f"{export}/manifest.json changed while this run started (sha256 "
+                             f"{ident.weights_sha256[:12]}... then {policy.weights_sha256[:12]}...)")
         method = policy.method_names((readout,))[0]
         try:
             rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
@@ -156,31 +334,38 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
             requested |= {s.key for s in specs}
             todo = [s for s in specs if s.key not in done]
             video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
+            recording = {}   # key -> env of an episode whose video is not published yet
 
-            def make_env(spec, video_keys=video_keys):
+            def make_env(spec, video_keys=video_keys, recording=recording):
                 made = _bare_env(env, spec, horizon)
                 if env == "testbed" and spec.key in video_keys:
                     made.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))
+                    recording[spec.key] = made
                 return made
 
-            def on_done(result, env, mode=mode, policy=policy):
+            def on_done(result, env, mode=mode, policy=policy, ident=ident, recording=recording):
                 env.close()
-                record = _record(result, policy, mode, control)
+                recording.pop(result.spec.key, None)
+                record = _record(result, policy, mode, control, run.of(ident, mode, result.spec.tasks))
                 append_text(path, json.dumps(record) + "\n")
                 finished.append(record)
 
-            _, speed = run_episodes(policy, todo, make_env, switching=mode, rule=rule if mode == "cd" else None,
-                                    stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
-                                    learnable=learnable, on_done=on_done, make_actor=make_actor,
-                                    stop_on_success=True, progress=progress)
+            try:
+                _, speed = run_episodes(policy, todo, make_env, switching=mode,
+                                        rule=rule if mode == "cd" else None, stride=stride, greedy=greedy, seed=seed,
+                                        batch_size=batch_size, learnable=learnable, on_done=on_done,
+                                        make_actor=make_actor, stop_on_success=True, progress=progress)
+            except BaseException:
+                drop_unpublished_recordings(recording.values())  # no half video (nor its .tmp) stays behind
+                raise
             stats[f"{policy.name}|{mode}"] = speed
         if composites:  # the offline t* of each composite seed: switching OFF until sub-task 1 first succeeds
             specs = plan_episodes(policy.name, "reference", composites, episodes_per_task, seed)
             requested |= {s.key for s in specs}
 
-            def on_reference(result, env, policy=policy):
+            def on_reference(result, env, policy=policy, ident=ident):
                 env.close()
-                record = _record(result, policy, "off", control)
+                record = _record(result, policy, "off", control, run.of(ident, "off", result.spec.tasks))
                 append_text(ref_path, json.dumps(record) + "\n")
                 references.append(record)
 
@@ -194,12 +379,13 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
                                [r for r in references if r["key"] in requested]), stats
 
 
-def _record(result, policy: EvalPolicy, mode: str, control: str) -> dict:
+def _record(result, policy: EvalPolicy, mode: str, control: str, settings: dict) -> dict:
+    """One line of ``episodes.jsonl``/``reference.jsonl``; ``seed`` is the episode's, ``settings["seed"]`` the run's."""
     return {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
             "switching": mode, "how_on": policy.how_on, "control": control,
             "tasks": list(result.spec.tasks), "seed": result.spec.seed,
             "first_success": result.first_success, "switch_step": result.switch_step,
-            "success": result.success, "length": result.length}
+            "success": result.success, "length": result.length, "settings": settings}
 
 
 def _bare_env(env: str, spec: EpisodeSpec, horizon: int | None):

@@ -24,19 +24,23 @@ last switch (the wrapper is one-shot and capped). ``stop_on_success`` ends an ep
 sub-task has succeeded and the last one is active: nothing after that can change its E2 outcome
 (banks keep the full horizon); ``stop_on_first_success`` ends it once sub-task 1 has succeeded (the
 switching-OFF references that give E2 its offline t*).
+
+``drop_unpublished_recordings``: when a run stops with episodes still recording (a refusal, a full
+disk), their recordings are dropped -- without failing a second time (on a full disk the writer's
+own close fails too) and without leaving the writer's temporary files.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from prismatic_cab.eval.envs import EvalEnv, Frame, instruction_of
+from prismatic_cab.eval.envs import EvalEnv, Frame, TestbedEnv, instruction_of
 from prismatic_cab.eval.policy import EvalPolicy
 from prismatic_cab.eval.switching import Switcher, SwitchRule
 
@@ -124,6 +128,20 @@ def _query(policy: EvalPolicy, running: list[_Running], stride: int, greedy: boo
     decode = policy.policy.action_tokenizer.decode
     for i, r in enumerate(running):
         r.pending = [(decode(int(buttons[i, j]), int(mice[i, j])), float(scores[i, j])) for j in range(stride)]
+
+
+def drop_unpublished_recordings(envs: Iterable[EvalEnv]) -> None:
+    """Drop the recording of every testbed env that has one open: best effort, and its temporary files go."""
+    for env in list(envs):
+        if not isinstance(env, TestbedEnv) or env.recorder is None:
+            continue
+        writer = env.recorder.writer
+        try:
+            env.close(keep=False)
+        except OSError:   # a full disk fails the writer's abort too (its container and log flush on close)
+            env.recorder = None
+        for tmp in (writer._tmp_mp4, writer._tmp_jsonl):   # the writer's temporary names (data/vpt/writer.py)
+            tmp.unlink(missing_ok=True)
 
 
 @torch.no_grad()

@@ -7,8 +7,13 @@
     # or make a folder of VPT recordings a bank (t* from each task's stat counter):
     python vla_scripts/build_bank.py --out /data/vpt_bank --split test --index_recordings true --tasks '[...]'
 
+    # or seal a hand-written (or deliberately edited) bank.json as it stands:
+    python vla_scripts/build_bank.py --out /data/my_bank --seal true
+
 Seeds come from the split's own range (``prismatic_cab.sim.seeds``), disjoint from training data
-and from the other split. Resumable; writes ``bank.json`` and prints the event rate per task/group.
+and from the other split. Resumable; writes a sealed ``bank.json`` (each recording's size and
+sha256, a digest of the episode list: a swapped recording or an edited field is refused when the
+bank is read) and prints the event rate per task/group. The folder is locked while it is written.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ class BuildBankConfig:
     batch_size: int = 8                   # export behaviours: episodes per policy call
     horizon: int = 0                      # 0 = T_max (600 single / 1800 composite); shorter for smoke runs only
     index_recordings: bool = False        # index the VPT recordings already in --out instead of rolling out
+    seal: bool = False                    # seal the bank.json already in --out (hand-written or edited) as it stands
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
@@ -43,11 +49,17 @@ class BuildBankConfig:
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
         require(self.seed >= 0, "seed", "an integer >= 0", self.seed)
+        require(not (self.seal and self.index_recordings), "seal", "false with --index_recordings true (indexing "
+                "seals the bank it writes)", self.seal)
 
 
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(BuildBankConfig, argv)
-    if cfg.index_recordings:
+    if cfg.seal:
+        from prismatic_cab.eval.bank_builder import seal_bank
+
+        summary = seal_bank(cfg.out)
+    elif cfg.index_recordings:
         from prismatic_cab.eval.bank_builder import index_recordings
 
         require(bool(cfg.tasks), "tasks", "the tasks whose events to index", cfg.tasks)

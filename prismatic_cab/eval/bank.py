@@ -7,10 +7,22 @@ success, or null) and ``length`` (steps). Nothing else is assumed, so a folder o
 recordings with a hand-written (or ``index_recordings``-written) ``bank.json`` is a bank too.
 Reading an episode gives its frames through the export's preprocessing (the same function the
 shards were built with) and its action tokens through the same tokenizer training used.
+
+**Sealed banks.** Why: copying one episode's mp4 over another's of the same length, or editing
+``t_star``/``task`` in ``bank.json``, changed E1 silently. A bank written by this stack (the bank
+builder, ``index_recordings``, ``build_bank.py --seal true`` for a hand-written ``bank.json``)
+records per episode ``files = {"mp4": {"size", "sha256"}, "jsonl": {...}}`` and, top-level,
+``episodes_sha256`` = the sha256 of the episode list (``episodes_digest``: canonical JSON). Loading
+checks the list against its digest (an edited field is refused; a deliberate edit is resealed with
+``--seal true``) and the sizes of the files; reading an episode checks both files' size and sha256
+before decoding them, refusing a swapped or edited file by name. The seal guards against mistakes,
+not against someone who recomputes it. A ``bank.json`` without ``episodes_sha256`` (hand-written)
+loads, but its episodes cannot be read until it is sealed.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,10 +37,42 @@ from prismatic_cab.eval.metrics import task_group
 
 BANK_FILE = "bank.json"
 EPISODE_FIELDS = ("recording", "task", "instruction", "seed", "behaviour", "t_star", "length")  # bank.json, per episode
+SEAL_FIELD = "episodes_sha256"           # bank.json, top level: the digest of the episode list
+RECORDING_SUFFIXES = ("mp4", "jsonl")    # the files of an episode, each sealed by size and sha256
 
 
 class BankError(ValueError):
     pass
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def episodes_digest(episodes: list) -> str:
+    """The seal of ``bank.json``'s episode list: sha256 of its canonical JSON (sorted keys, no spaces)."""
+    return hashlib.sha256(json.dumps(episodes, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def recording_files(root: Path, recording: str) -> dict:
+    """``files`` of one episode: size and sha256 of its mp4 and jsonl (they must exist)."""
+    out = {}
+    for suffix in RECORDING_SUFFIXES:
+        path = root / f"{recording}.{suffix}"
+        if not path.is_file():
+            raise BankError(f"{path}: missing (the recording of a bank episode)")
+        out[suffix] = {"size": path.stat().st_size, "sha256": sha256_of(path)}
+    return out
+
+
+def sealed_bank_json(root: Path, split: str, episodes: list[dict], **extra) -> dict:
+    """The body of a sealed ``bank.json``: every episode with its ``files``, and the list's digest."""
+    episodes = [{**e, "files": recording_files(root, e["recording"])} for e in episodes]
+    return {"split": split, **extra, "episodes": episodes, SEAL_FIELD: episodes_digest(episodes)}
 
 
 @dataclass(frozen=True)
@@ -40,6 +84,8 @@ class BankEpisode:
     behaviour: str
     t_star: int | None
     length: int
+    #: sealed banks: ((suffix, size, sha256), ...) of the mp4 and jsonl; None for an unsealed bank.json
+    files: tuple[tuple[str, int, str], ...] | None = None
 
     @property
     def group(self) -> str:
@@ -62,6 +108,12 @@ class Bank:
             data = json.loads(path.read_text())
         except json.JSONDecodeError as err:
             raise BankError(f"{path}: not valid JSON ({err})") from None
+        return cls.from_json(root, data)
+
+    @classmethod
+    def from_json(cls, root: Path, data: object) -> Bank:
+        """The bank of ``root`` whose ``bank.json`` holds ``data``: every field and, if sealed, the seal checked."""
+        path = root / BANK_FILE
         if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
             raise BankError(f"{path}: expected an object with an 'episodes' list")
         episodes, seen = [], set()
@@ -83,9 +135,27 @@ class Bank:
             if e["recording"] in seen:
                 raise BankError(f"{where}: recording {e['recording']!r} listed twice")
             seen.add(e["recording"])
+            files = _files_of(e, where) if SEAL_FIELD in data else None
             episodes.append(BankEpisode(e["recording"], e["task"], e["instruction"], e.get("seed"),
-                                        e.get("behaviour", "unknown"), t_star, length))
+                                        e.get("behaviour", "unknown"), t_star, length, files))
+        if SEAL_FIELD in data:
+            if data[SEAL_FIELD] != episodes_digest(data["episodes"]):
+                raise BankError(f"{path}: the episode list does not match its {SEAL_FIELD} (bank.json was edited "
+                                f"after it was written: a t_star, task or other field); rebuild the bank, or reseal "
+                                f"a deliberate edit with vla_scripts/build_bank.py --out {root} --seal true")
+            for episode in episodes:   # sizes are cheap to check at load; contents when an episode is read
+                for suffix, size, _ in episode.files:
+                    file = root / f"{episode.recording}.{suffix}"
+                    if not file.is_file():
+                        raise BankError(f"{file}: missing (listed in {path})")
+                    if file.stat().st_size != size:
+                        raise BankError(f"{file}: {file.stat().st_size} bytes, {path} sealed it at {size} (the "
+                                        "file was replaced or edited); restore it or rebuild the bank")
         return cls(root, str(data.get("split", "unknown")), tuple(episodes))
+
+    @property
+    def sealed(self) -> bool:
+        return all(e.files is not None for e in self.episodes)
 
     def paths(self, episode: BankEpisode) -> tuple[Path, Path]:
         return self.root / f"{episode.recording}.mp4", self.root / f"{episode.recording}.jsonl"
@@ -103,6 +173,33 @@ class Bank:
         return out
 
 
+def _files_of(entry: dict, where: str) -> tuple[tuple[str, int, str], ...]:
+    files = entry.get("files")
+    if not isinstance(files, dict):
+        raise BankError(f"{where}: missing field 'files' (a sealed bank lists each recording's size and sha256)")
+    out = []
+    for suffix in RECORDING_SUFFIXES:
+        f = files.get(suffix)
+        if not (isinstance(f, dict) and isinstance(f.get("size"), int) and isinstance(f.get("sha256"), str)):
+            raise BankError(f"{where}: files.{suffix} must be {{\"size\": bytes, \"sha256\": hex}}, got {f!r}")
+        out.append((suffix, f["size"], f["sha256"]))
+    return tuple(out)
+
+
+def check_recording(bank: Bank, episode: BankEpisode) -> None:
+    """Refuse ``episode``'s files unless they are the ones ``bank.json`` sealed (size and sha256), by name."""
+    if episode.files is None:
+        raise BankError(f"{bank.root / BANK_FILE}: not sealed (no size/sha256 of {episode.recording!r}'s "
+                        f"recording); seal it with vla_scripts/build_bank.py --out {bank.root} --seal true")
+    for suffix, size, sha in episode.files:
+        file = bank.root / f"{episode.recording}.{suffix}"
+        if not file.is_file():
+            raise BankError(f"{file}: missing (listed in {bank.root / BANK_FILE})")
+        if file.stat().st_size != size or sha256_of(file) != sha:
+            raise BankError(f"{file}: content does not match the size/sha256 {bank.root / BANK_FILE} sealed (the "
+                            "file was replaced or edited); restore it or rebuild the bank")
+
+
 @dataclass
 class EpisodeData:
     """One bank episode ready for a policy: preprocessed frames and action tokens, one per step."""
@@ -115,7 +212,9 @@ class EpisodeData:
 
 def read_episode(bank: Bank, episode: BankEpisode, prep: FramePreprocessing,
                  tokenizer: ActionTokenizer) -> EpisodeData:
-    """Frames and actions of ``episode``, through exactly the shard builder's decode + the dataset's JPEG path."""
+    """Frames and actions of ``episode``, through exactly the shard builder's decode + the dataset's JPEG path
+    (once its files are checked against the bank's seal)."""
+    check_recording(bank, episode)
     mp4, jsonl = bank.paths(episode)
     lines = read_jsonl(jsonl)
     if len(lines) < episode.length:

@@ -12,7 +12,15 @@ generator seeded with (seed, task, i), so a bank is a pure function of its setti
 Every episode runs the full horizon (600 single / 1800 composite) and is written as a VPT
 recording plus a sidecar ``<recording>.episode.json`` once complete; a rerun skips episodes whose
 sidecar exists (resumable), refuses other settings than the ones the folder was started with
-(``bank_settings.json``), and writes ``bank.json`` from the sidecars at the end.
+(``bank_settings.json``), and writes ``bank.json`` from the sidecars at the end, sealed (the size
+and sha256 of every recording file and a digest of the episode list; ``bank.py``).
+``index_recordings`` seals the banks it indexes, and ``seal_bank`` seals a hand-written (or
+deliberately edited) ``bank.json``.
+
+The output folder is held while it is written (``util/folder_lock.hold_output_folder``): a second
+build into it is refused naming the holder's host and pid. A full disk stops the build with one
+line naming the folder and its free space; the recordings of unfinished episodes are dropped
+without failing a second time and without leaving ``.tmp`` files, and a rerun resumes.
 """
 
 from __future__ import annotations
@@ -27,10 +35,11 @@ import numpy as np
 from tqdm import tqdm
 
 from prismatic_cab.data.tasks import get_task
-from prismatic_cab.eval.bank import BANK_FILE, Bank
+from prismatic_cab.eval.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, sealed_bank_json
 from prismatic_cab.eval.envs import TestbedEnv, instruction_of
 from prismatic_cab.sim.seeds import episode_seed
-from prismatic_cab.util.io import atomic_write_json
+from prismatic_cab.util.folder_lock import hold_output_folder
+from prismatic_cab.util.io import atomic_write_json, disk_full, is_disk_full
 
 SETTINGS_FILE = "bank_settings.json"
 LOW_NO_EVENT_RATE = 0.10
@@ -94,10 +103,12 @@ def _expert_job(args) -> dict:
     try:
         for _ in range(env.max_steps):
             env.step(expert())
+        env.close()
     except BaseException:
-        env.close(keep=False)
+        from prismatic_cab.eval.rollout import drop_unpublished_recordings  # torch: only where it is needed
+
+        drop_unpublished_recordings([env])   # never fails again (a full disk fails the writer's abort too)
         raise
-    env.close()
     record = _episode_record(job, env.first_success, env.max_steps)
     atomic_write_json(_sidecar(Path(out), job["recording"]), record)
     return record
@@ -106,24 +117,30 @@ def _expert_job(args) -> dict:
 def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, horizon: int | None,
                  progress: bool) -> None:
     from prismatic_cab.eval.policy import EvalPolicy
-    from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
+    from prismatic_cab.eval.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
 
     policy = EvalPolicy.load(export)
     by_key = {j["recording"]: j for j in jobs}
+    recording = {}   # key -> env of an episode whose recording is not published yet
 
     def make_env(spec):
-        env = TestbedEnv(spec.tasks, max_steps=horizon)
+        env = recording[spec.key] = TestbedEnv(spec.tasks, max_steps=horizon)
         env.record_to(out, spec.key)
         return env
 
     def done(result, env):
         env.close()
+        del recording[result.spec.key]
         job = by_key[result.spec.key]
         atomic_write_json(_sidecar(out, job["recording"]), _episode_record(job, result.first_success, result.length))
 
     specs = [EpisodeSpec(j["recording"], (j["task"],), j["seed"]) for j in jobs]
-    run_episodes(policy, specs, make_env, switching="off", stride=stride, batch_size=batch_size,
-                 seed=jobs[0]["seed"] if jobs else 0, on_done=done, progress=progress)
+    try:
+        run_episodes(policy, specs, make_env, switching="off", stride=stride, batch_size=batch_size,
+                     seed=jobs[0]["seed"] if jobs else 0, on_done=done, progress=progress)
+    except BaseException:
+        drop_unpublished_recordings(recording.values())
+        raise
 
 
 def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str],
@@ -137,17 +154,38 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     progress = sys.stderr.isatty() if progress is None else progress
     settings = {"split": split, "tasks": list(tasks), "episodes_per_task": episodes_per_task,
                 "behaviour": list(behaviours), "seed": seed, "stride": stride, "horizon": horizon}
-    settings_path = out / SETTINGS_FILE
-    if settings_path.is_file():
-        before = json.loads(settings_path.read_text())
-        changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
-        if changed:
-            raise ValueError(f"{settings_path}: this bank was started with other settings ({', '.join(changed)}: "
-                             f"{[before.get(k) for k in changed]} -> {[settings.get(k) for k in changed]}); "
-                             "use another --out")
     plan = plan_bank(split, tasks, episodes_per_task, behaviours, seed)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(settings_path, settings)
+    with hold_output_folder(out):
+        settings_path = out / SETTINGS_FILE
+        if settings_path.is_file():
+            before = json.loads(settings_path.read_text())
+            changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
+            if changed:
+                raise ValueError(f"{settings_path}: this bank was started with other settings ({', '.join(changed)}: "
+                                 f"{[before.get(k) for k in changed]} -> {[settings.get(k) for k in changed]}); "
+                                 "use another --out")
+        try:
+            episodes = _build(out, plan, settings, split, workers, stride, batch_size, horizon, progress)
+        except OSError as err:
+            if not is_disk_full(err):
+                raise
+            raise disk_full(err.filename or out / "(a recording)", folder=out) from None
+    bank = Bank.load(out)
+    rates = bank.event_rates()
+    for group in sorted({e.group for e in bank.episodes}):
+        no_event = 1.0 - rates[group]["event_rate"]
+        if no_event < LOW_NO_EVENT_RATE:
+            print(f"warning: bank {out}: group {group} has {no_event:.0%} no-event episodes (< "
+                  f"{LOW_NO_EVENT_RATE:.0%}): False Completion rests on few episodes; raise the experts' noise "
+                  "or add weaker behaviours", file=sys.stderr)
+    return {"out": str(out), "split": split, "episodes": len(episodes), "event_rates": rates}
+
+
+def _build(out: Path, plan: list[dict], settings: dict, split: str, workers: int, stride: int, batch_size: int,
+           horizon: int | None, progress: bool) -> list[dict]:
+    """Roll out the plan's missing episodes and write the sealed ``bank.json`` (the folder is held)."""
+    atomic_write_json(out / SETTINGS_FILE, settings)
     todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
     experts = [(str(out), j, horizon) for j in todo if j["behaviour"].startswith("expert:")]
     if experts:
@@ -162,16 +200,8 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
         jobs = [j for j in todo if j["behaviour"] == export]
         _export_jobs(out, export.split(":", 1)[1], jobs, stride, batch_size, horizon, progress)
     episodes = [json.loads(_sidecar(out, j["recording"]).read_text()) for j in plan]
-    atomic_write_json(out / BANK_FILE, {"split": split, "settings": settings, "episodes": episodes})
-    bank = Bank.load(out)
-    rates = bank.event_rates()
-    for group in sorted({e.group for e in bank.episodes}):
-        no_event = 1.0 - rates[group]["event_rate"]
-        if no_event < LOW_NO_EVENT_RATE:
-            print(f"warning: bank {out}: group {group} has {no_event:.0%} no-event episodes (< "
-                  f"{LOW_NO_EVENT_RATE:.0%}): False Completion rests on few episodes; raise the experts' noise "
-                  "or add weaker behaviours", file=sys.stderr)
-    return {"out": str(out), "split": split, "episodes": len(episodes), "event_rates": rates}
+    atomic_write_json(out / BANK_FILE, sealed_bank_json(out, split, episodes, settings=settings))
+    return episodes
 
 
 def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
@@ -191,14 +221,41 @@ def index_recordings(root: str | Path, split: str, tasks: list[str]) -> dict:
         raise ValueError(f"tasks: index_recordings takes exactly one task (a recording is one bank episode), "
                          f"got {list(tasks)}; index one folder per task")
     root, [task] = Path(root), tasks
-    episodes = []
-    for recording in find_recordings(root):
-        lines = read_jsonl(root / f"{recording}.jsonl")
-        series = stat_series(lines, get_task(task).stat_key, root / f"{recording}.jsonl")
-        t_star = CounterTrack.from_series(series).first_above(int(series[0]))  # the shard builder's event rule
-        episodes.append({"recording": recording, "task": task, "instruction": instruction_of(task),
-                         "seed": None, "behaviour": "recording", "t_star": t_star, "length": len(lines)})
-    atomic_write_json(root / BANK_FILE, {"split": split, "episodes": episodes})
+    with hold_output_folder(root):
+        episodes = []
+        for recording in find_recordings(root):
+            lines = read_jsonl(root / f"{recording}.jsonl")
+            series = stat_series(lines, get_task(task).stat_key, root / f"{recording}.jsonl")
+            t_star = CounterTrack.from_series(series).first_above(int(series[0]))  # the shard builder's event rule
+            episodes.append({"recording": recording, "task": task, "instruction": instruction_of(task),
+                             "seed": None, "behaviour": "recording", "t_star": t_star, "length": len(lines)})
+        atomic_write_json(root / BANK_FILE, sealed_bank_json(root, split, episodes))
     return {"out": str(root), "episodes": len(episodes)}
+
+
+def seal_bank(root: str | Path) -> dict:
+    """Seal the ``bank.json`` in ``root`` as it stands (hand-written, or deliberately edited after sealing).
+
+    Every field is checked as ``Bank.load`` checks it; the seal (each recording's size and sha256, the
+    episode list's digest) is recomputed from the files now in the folder."""
+    root = Path(root)
+    path = root / BANK_FILE
+    with hold_output_folder(root):
+        if not path.is_file():
+            raise BankError(f"{root}: not a bank (no {BANK_FILE}; build one with vla_scripts/build_bank.py)")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise BankError(f"{path}: not valid JSON ({err})") from None
+        if isinstance(data, dict) and "split" not in data:
+            raise BankError(f"{path}: missing field 'split' (dev or test)")
+        if isinstance(data, dict) and isinstance(data.get("episodes"), list):
+            data = {k: v for k, v in data.items() if k != SEAL_FIELD}
+            data["episodes"] = [{k: v for k, v in e.items() if k != "files"} if isinstance(e, dict) else e
+                                for e in data["episodes"]]
+        Bank.from_json(root, data)   # every field checked before anything is written
+        extra = {k: v for k, v in data.items() if k not in ("split", "episodes")}
+        atomic_write_json(path, sealed_bank_json(root, data["split"], data["episodes"], **extra))
+    return {"out": str(root), "episodes": len(data["episodes"]), "sealed": True}
 
 

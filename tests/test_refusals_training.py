@@ -4,23 +4,23 @@ Why these checks: a corrupt shard read during training (in a DataLoader worker) 
 traceback; a refusal under torchrun printed one ``error:`` line per rank; the lease's 15-minute
 timeout was a constant. Each is reproduced as a user would meet it: ``train.py``'s ``main`` run
 through ``run_cli`` on a corrupted copy of the shards (in this process, one loader worker), the two
-ranks of a job (``train.py`` with torchrun's ``RANK``/``WORLD_SIZE``) given a bad flag, and a start
-into a URL run dir whose lease is 100 s old.
+ranks of a job (``train.py``'s main with torchrun's ``RANK``/``WORLD_SIZE``) given a bad flag, and a
+start into a URL run dir whose lease is 100 s old.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import shutil
-import subprocess
 import sys
 import time
 import uuid
 
 import fsspec
 import pytest
-from test_training import ENV, ROOT, TRAIN, base_args
+from test_training import TRAIN, base_args
 
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
@@ -34,9 +34,7 @@ MEM = fsspec.filesystem("memory")
 
 @pytest.fixture(scope="module")
 def train():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("vla_train_refusals", ROOT / "vla_scripts" / "train.py")
+    spec = importlib.util.spec_from_file_location("vla_train_refusals", TRAIN)
     module = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -69,30 +67,31 @@ def test_a_corrupt_shard_read_by_a_loader_worker_stops_training_with_one_line(de
                         errors[0]), errors[0]
 
 
-def test_a_refusal_under_torchrun_prints_one_error_line_and_rank_local_ones_print_anyway(tmp_path, monkeypatch,
-                                                                                       capsys):
-    # the two ranks torchrun would start (RANK/WORLD_SIZE as it sets them), here without its agent (20 s cheaper)
-    args = [sys.executable, str(TRAIN), *base_args(tmp_path / "shards", tmp_path / "run", max_steps=0)]
-    procs = [subprocess.Popen(args, env={**ENV, "RANK": str(r), "WORLD_SIZE": "2", "LOCAL_RANK": str(r)},
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT) for r in (0, 1)]
-    stderr = "".join(p.communicate()[1] for p in procs)
-    assert [p.returncode for p in procs] == [2, 2]
-    (line,) = _errors(stderr)   # printed once, by rank 0
-    assert line.endswith("max_steps: expected an integer >= 1, got 0"), stderr[-3000:]
-    monkeypatch.setenv("RANK", "1")   # a rank that read a corrupt sample alone prints it (rank 0 never saw it)
+def test_a_refusal_of_a_two_rank_job_prints_one_line_and_rank_local_ones_print_anyway(train, tmp_path, monkeypatch,
+                                                                                     capsys):
+    """The two ranks torchrun starts run ``train.py``'s main through ``run_cli`` with RANK 0 and 1 (here in
+    this process, one after the other, as its ``__main__`` does; a bad flag is refused before any process
+    group): together they print the line once."""
+    args = base_args(tmp_path / "shards", tmp_path / "run", max_steps=0)
+    printed = []
+    for rank in ("0", "1"):
+        monkeypatch.setenv("RANK", rank)
+        monkeypatch.setenv("WORLD_SIZE", "2")
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exit:
+            run_cli(train.main, args)
+        assert exit.value.code == 2   # every rank stops with the refusal's exit code ...
+        printed += _errors(capsys.readouterr().err)
+    (line,) = printed   # ... and only rank 0 says why
+    assert line.startswith("error: ") and line.endswith("max_steps: expected an integer >= 1, got 0"), line
 
-    def bad_sample(argv):
+    def bad_sample(argv):   # a corrupt sample read by rank 1 alone: rank 0 never saw it, so rank 1 prints it
         raise ShardError("shard-000001.tar: sample k: frames.jpgs is truncated")
 
-    def bad_flag(argv):
-        raise ValueError("max_steps: expected an integer >= 1, got 0")
-
-    for main, printed in ((bad_sample, ["error: shard-000001.tar: sample k: frames.jpgs is truncated"]),
-                          (bad_flag, [])):
-        capsys.readouterr()
-        with pytest.raises(SystemExit):
-            run_cli(main, [])
-        assert _errors(capsys.readouterr().err) == printed
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        run_cli(bad_sample, [])
+    assert _errors(capsys.readouterr().err) == ["error: shard-000001.tar: sample k: frames.jpgs is truncated"]
 
 
 def test_lease_timeout_s_is_a_training_flag(train, tmp_path, capsys):

@@ -266,13 +266,14 @@ def test_run_e1_writes_results_table_and_frozen_calibration(tmp_path):
     cab = saved["methods"]["cab/full"]
     assert set(cab) == {"calibration", "dev", "test", "ci"}
     assert set(cab["test"]) == {"tp", "fn", "fp", "tn", "precision", "recall", "f1", "false_completion",
-                                "group_f1", "r_worst"}
+                                "group_f1", "r_worst", "oneshot", "step_auroc", "step_ap", "step_base_rate"}
     assert cab["test"]["f1"] == 1.0 and cab["test"]["r_worst"] == 0.0
     assert set(cab["test"]["group_f1"]) == {"craft", "combat", "mine", "smelt"}
     binary = saved["methods"]["binary"]["test"]
     assert binary["group_f1"]["mine"] < 1.0 and binary["r_worst"] > 0.0
     for lo, hi in (v for k, v in cab["ci"].items() if k != "group_f1"):
         assert 0.0 <= lo <= hi <= 1.0
+    assert set(cab["ci"]) >= {"oneshot_f1", "step_auroc", "step_ap"}
     assert saved["paired"]["cab/full - binary"]["f1"]["diff"] > 0
     table = (tmp_path / "table.md").read_text()
     assert "| cab/full | **100.0 ± 0.0** |" in table and "F1 (Cr/Co/Mi/Sm)" in table and "cab/full - binary" in table

@@ -17,6 +17,9 @@ Choices where the paper is silent (written down here):
   drawn) are left out of its percentiles; a metric undefined in every replicate has CI [NaN, NaN].
 - Group F1 and R_worst are recomputed per replicate; groups are fixed (per-task counts are
   fixed, so a group present in the bank is present in every replicate).
+- The one-shot F1 and the threshold-free step AUROC / AP (``step_ranking``) are re-summed under the
+  same multiplicity matrix (a step weighs what its episode does), so their CIs and differences are
+  paired with the paper's metrics'. Adding them draws nothing extra: the paper's CIs are unchanged.
 """
 
 from __future__ import annotations
@@ -26,7 +29,15 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import E1_METRICS, E1Indicators, e1_from_counts, present_groups, worst_case_regret
+from prismatic_cab.eval.metrics import (
+    E1_METRICS,
+    E1Indicators,
+    OneShotIndicators,
+    e1_from_counts,
+    present_groups,
+    worst_case_regret,
+)
+from prismatic_cab.eval.step_ranking import PooledSteps
 
 DEFAULT_REPLICATES = 2000
 CI_PERCENTILES = (2.5, 97.5)
@@ -133,21 +144,55 @@ def e1_metric_arrays(indicators: Mapping[str, E1Indicators], weights: np.ndarray
     return out
 
 
+def oneshot_f1_arrays(oneshot: Mapping[str, OneShotIndicators], weights: np.ndarray) -> np.ndarray:
+    """(R, M) one-shot F1 of every method under each row of ``weights`` (R, N)."""
+    columns = np.concatenate([ind.outcome_columns()[:, :4] for ind in oneshot.values()], axis=1)
+    sums = weighted_sums(weights, columns).reshape(weights.shape[0], len(oneshot), 4)
+    return e1_from_counts(*(sums[..., i] for i in range(4)))["f1"]
+
+
+def step_metric_arrays(steps: Mapping[str, PooledSteps], weights: np.ndarray) -> dict[str, np.ndarray]:
+    """(R, M) step AUROC and AP of every method under each row of ``weights`` (R, N)."""
+    per = [pooled.metrics(weights) for pooled in steps.values()]
+    return {"step_auroc": np.stack([m["auroc"] for m in per], axis=1), "step_ap": np.stack([m["ap"] for m in per],
+                                                                                          axis=1)}
+
+
+def extra_metric_arrays(methods: Sequence[str], weights: np.ndarray, oneshot: Mapping | None,
+                        steps: Mapping | None) -> dict[str, np.ndarray]:
+    """The metrics beside the paper's (one-shot F1, step AUROC / AP), each (R, M), for the methods given."""
+    out = {}
+    for name, given in (("oneshot", oneshot), ("steps", steps)):
+        if given is not None and list(given) != list(methods):
+            raise ValueError(f"bootstrap_e1: {name} is given for {list(given)}, expected the methods {list(methods)}")
+    if oneshot is not None:
+        out["oneshot_f1"] = oneshot_f1_arrays(oneshot, weights)
+    if steps is not None:
+        out.update(step_metric_arrays(steps, weights))
+    return out
+
+
 def bootstrap_e1(indicators: Mapping[str, E1Indicators], n_boot: int = DEFAULT_REPLICATES, seed: int = 0,
-                 reference: str | None = None) -> dict:
+                 reference: str | None = None, oneshot: Mapping[str, OneShotIndicators] | None = None,
+                 steps: Mapping[str, PooledSteps] | None = None) -> dict:
     """Point estimates, 95% CIs and (given ``reference``) paired differences reference - other.
 
     Returns ``{"methods": {m: {"point": {...}, "ci": {...}}}, "paired": {"ref - m": {...}}}``; every
     metric is a fraction; ``group_f1`` maps group -> value / [lo, hi]; NaN is written as None.
+    ``oneshot`` / ``steps`` (same methods, same episode order) add ``oneshot_f1`` / ``step_auroc`` and
+    ``step_ap`` to every point, CI and paired difference.
     """
     methods = list(indicators)
     if reference is not None and reference not in indicators:
         raise ValueError(f"reference method {reference!r} is not among the evaluated methods {methods}")
     tasks = _check_aligned(indicators)
-    point = e1_metric_arrays(indicators, np.ones((1, tasks.size), dtype=np.float32))
-    reps = e1_metric_arrays(indicators, replicate_weights(tasks, n_boot, seed))
+    ones, weights = np.ones((1, tasks.size), dtype=np.float32), replicate_weights(tasks, n_boot, seed)
+    point = e1_metric_arrays(indicators, ones)
+    reps = e1_metric_arrays(indicators, weights)
+    point.update(extra_metric_arrays(methods, ones, oneshot, steps))
+    reps.update(extra_metric_arrays(methods, weights, oneshot, steps))
     groups = list(point["groups"])
-    scalar = (*E1_METRICS, "r_worst")
+    scalar = (*E1_METRICS, "r_worst", *(k for k in ("oneshot_f1", "step_auroc", "step_ap") if k in point))
     lo, hi = {}, {}
     for k in (*scalar, "group_f1"):
         lo[k], hi[k] = percentile_ci(reps[k])

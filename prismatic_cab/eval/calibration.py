@@ -11,6 +11,13 @@ Selection (paper appendix "Calibration protocol" + issue section 3): maximise de
 ties -> lower dev False Completion -> smaller L -> larger theta. Deterministic: F1 is compared as
 the float 2TP / (2TP + FP + FN), which is bit-identical for equal ratios of integers.
 
+``criterion="oneshot_f1"`` (an option; the paper's ``"f1"`` is the default) maximises the dev F1 of
+the *first* trigger instead (``metrics.oneshot_outcome``), with the same tie-breaks. It is exact by
+the same argument: an event episode's first trigger lies in the window iff a < theta <= b, with a
+the maximum of S_t before the window (-inf if the window starts at step 0) and b the maximum up to
+the window's end; it is premature iff theta <= a and late iff theta > b; a no-event episode fires
+iff theta <= its maximum. Candidates are every distinct value of S_t of the dev streams for each L.
+
 Choices where the paper is silent (written down here):
 - theta candidates are only the per-episode maxima (all inside the dev min-max range of S_t, as
   the paper asks); "never trigger" is not a candidate, so a bank without events still yields a
@@ -32,12 +39,16 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import DELTA, e1_from_counts, window_bounds
-from prismatic_cab.eval.switching import SwitchRule, aggregate
+from prismatic_cab.eval.metrics import DELTA, e1_from_counts, indicators_from_triggers, window_bounds
+from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers
 from prismatic_cab.util.io import atomic_write_json
 
 DEFAULT_L_GRID: tuple[int, ...] = (1, 2, 4, 8, 12, 16, 24, 32, 40)
-CALIBRATION_VERSION = 1
+#: version 2 records the selection criterion; version 1 files (written before the option) are the paper's "f1"
+CALIBRATION_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+#: dev metric a rule is chosen by: the paper's Completion-F1, or the F1 of the first trigger (one-shot)
+CRITERIA: tuple[str, ...] = ("f1", "oneshot_f1")
 
 
 def validate_L_grid(L_grid: Sequence[int], delta: int = DELTA) -> tuple[int, ...]:
@@ -90,12 +101,53 @@ class Calibration:
     grid: list[dict]
 
 
+def check_criterion(criterion: str) -> str:
+    if criterion not in CRITERIA:
+        raise ValueError(f"calibrate_by: expected one of {list(CRITERIA)}, got {criterion!r}")
+    return criterion
+
+
+def oneshot_bounds(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], L: int,
+                   delta: int = DELTA) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode (a, b, whole) of the one-shot search (module docstring), and every S_t value."""
+    a = np.full(len(scores), -np.inf)
+    b = np.full(len(scores), -np.inf)
+    whole = np.empty(len(scores))
+    values = []
+    for i, (s, t_star) in enumerate(zip(scores, t_stars)):
+        S = aggregate(s, L)
+        if S.size == 0:
+            raise ValueError(f"episode {i} has an empty score stream")
+        whole[i] = S.max()
+        values.append(S)
+        if t_star is not None:
+            lo, hi = window_bounds(int(t_star), S.size, delta)
+            a[i] = S[:lo].max() if lo > 0 else -np.inf
+            b[i] = S[:hi + 1].max()
+    return a, b, whole, np.unique(np.concatenate(values))
+
+
+def _oneshot_candidates(scores, t_stars, grid, delta, has_event) -> dict[str, np.ndarray]:
+    cand = {k: [] for k in ("L", "theta", "tp", "fp")}
+    for L in grid:
+        a, b, whole, thetas = oneshot_bounds(scores, t_stars, L, delta)
+        tp = _count_at_least(np.sort(b[has_event]), thetas) - _count_at_least(np.sort(a[has_event]), thetas)
+        cand["L"].append(np.full(thetas.size, L))
+        cand["theta"].append(thetas)
+        cand["tp"].append(tp)
+        cand["fp"].append(_count_at_least(np.sort(whole[~has_event]), thetas))
+    return {k: np.concatenate(v) for k, v in cand.items()}
+
+
 def calibrate(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], kernel: str, *,
-              L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, H: int = 0) -> Calibration:
-    """Exact dev search of (theta, L) for one method's score streams (switching OFF)."""
+              L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, H: int = 0,
+              criterion: str = "f1") -> Calibration:
+    """Exact dev search of (theta, L) for one method's score streams (switching OFF), by ``criterion``."""
     grid = validate_L_grid(L_grid, delta)
     if not len(scores):
         raise ValueError("calibration needs at least one dev episode")
+    if check_criterion(criterion) == "oneshot_f1":
+        return _calibrate_oneshot(scores, t_stars, kernel, grid, delta, H)
     has_event = np.array([t is not None for t in t_stars], dtype=bool)
     n_event, n_none = int(has_event.sum()), int((~has_event).sum())
     cand = {k: [] for k in ("L", "theta", "tp", "fp")}
@@ -123,6 +175,33 @@ def calibrate(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], kerne
         per_L.append({"L": L, "theta": float(theta[i]), "f1": float(f1[i]),
                       "false_completion": _json_float(rates["false_completion"][i])})
     return Calibration(rule=rule, dev=dev, grid=per_L)
+
+
+def _calibrate_oneshot(scores, t_stars, kernel, grid, delta, H) -> Calibration:
+    has_event = np.array([t is not None for t in t_stars], dtype=bool)
+    n_event, n_none = int(has_event.sum()), int((~has_event).sum())
+    c = _oneshot_candidates(scores, t_stars, grid, delta, has_event)
+    rates = e1_from_counts(c["tp"], n_event - c["tp"], c["fp"], n_none - c["fp"])
+    order = selection_order(rates["f1"], rates["false_completion"], c["L"], c["theta"])
+    best = int(order[0])
+    rule = SwitchRule(kernel=kernel, theta=float(c["theta"][best]), L=int(c["L"][best]), H=H)
+    per_L = []
+    for L in grid:
+        i = next(int(j) for j in order if c["L"][j] == L)
+        per_L.append({"L": L, "theta": float(c["theta"][i]), "oneshot_f1": float(rates["f1"][i]),
+                      "false_completion": _json_float(rates["false_completion"][i])})
+    return Calibration(rule=rule, dev=rule_dev_metrics(scores, t_stars, rule, delta), grid=per_L)
+
+
+def rule_dev_metrics(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], rule: SwitchRule,
+                     delta: int = DELTA) -> dict:
+    """The paper's dev counts and rates of a chosen rule, replayed on the dev streams."""
+    fired = [triggers(s, rule) for s in scores]
+    ind = indicators_from_triggers(fired, t_stars, ["dev:episode"] * len(scores), delta)
+    tp, fn, fp, tn = (int(x) for x in ind.outcome_columns().sum(axis=0))
+    rates = e1_from_counts(tp, fn, fp, tn)
+    return {"tp": tp, "fn": fn, "fp": fp, "tn": tn, "n_episodes": len(scores),
+            **{k: _json_float(v) for k, v in rates.items()}}
 
 
 def _json_float(x) -> float | None:
@@ -169,10 +248,11 @@ class CalibrationFile:
     """All methods' frozen rules; written once from dev, read (never rewritten) by test runs."""
 
     def __init__(self, entries: Mapping[str, CalibrationEntry] | None = None, delta: int = DELTA,
-                 path: str | Path | None = None) -> None:
+                 path: str | Path | None = None, criterion: str = "f1") -> None:
         self.entries: dict[str, CalibrationEntry] = dict(entries or {})
         self.delta = int(delta)
         self.path = Path(path) if path is not None else None
+        self.criterion = check_criterion(criterion)
 
     def add(self, entry: CalibrationEntry) -> None:
         if entry.method in self.entries:
@@ -180,7 +260,7 @@ class CalibrationFile:
         self.entries[entry.method] = entry
 
     def to_json(self) -> dict:
-        return {"version": CALIBRATION_VERSION, "delta": self.delta,
+        return {"version": CALIBRATION_VERSION, "delta": self.delta, "criterion": self.criterion,
                 "methods": {m: e.to_json() for m, e in self.entries.items()}}
 
     def save(self, path: str | Path) -> Path:
@@ -198,13 +278,27 @@ class CalibrationFile:
             raise ValueError(f"{path}: not valid JSON ({e})") from None
         if not isinstance(d, dict) or not isinstance(d.get("methods"), dict):
             raise ValueError(f"{path}: expected an object with a 'methods' mapping")
-        if d.get("version") != CALIBRATION_VERSION:
-            raise ValueError(f"{path}: field 'version' is {d.get('version')!r}, expected {CALIBRATION_VERSION}")
+        version = d.get("version")
+        if version not in READABLE_VERSIONS:
+            raise ValueError(f"{path}: field 'version' is {version!r}, expected one of {list(READABLE_VERSIONS)}")
         delta = d.get("delta")
         if isinstance(delta, bool) or not isinstance(delta, int) or delta < 0:
             raise ValueError(f"{path}: field 'delta' must be a non-negative integer, got {delta!r}")
+        if version == 1:
+            criterion = "f1"   # version 1 predates the option: every such file was chosen by the paper's F1
+        elif d.get("criterion") not in CRITERIA:
+            raise ValueError(f"{path}: field 'criterion' is {d.get('criterion')!r}, expected one of {list(CRITERIA)}")
+        else:
+            criterion = d["criterion"]
         entries = {m: CalibrationEntry.from_json(m, e, str(path)) for m, e in d["methods"].items()}
-        return cls(entries, delta=delta, path=path)
+        return cls(entries, delta=delta, path=path, criterion=criterion)
+
+    def check_criterion(self, criterion: str) -> None:
+        """Refuse to reuse this frozen file for a run that asks for another selection criterion."""
+        if check_criterion(criterion) != self.criterion:
+            raise ValueError(f"{self._where()}: field 'criterion' is {self.criterion!r} but this run has "
+                             f"--calibrate_by {criterion}; recalibrate on dev with --calibrate_by {criterion} "
+                             f"or pass --calibrate_by {self.criterion}")
 
     def _where(self) -> str:
         return str(self.path) if self.path is not None else "<calibration in memory>"

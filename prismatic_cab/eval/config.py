@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from prismatic_cab.conf.validation import require, require_choice
-from prismatic_cab.eval.calibration import DEFAULT_L_GRID
+from prismatic_cab.eval.calibration import CRITERIA, DEFAULT_L_GRID
 from prismatic_cab.eval.policy import BPT_READOUTS
 
 MODES = ("e1", "e2", "audit")
@@ -25,6 +25,7 @@ class EvaluateConfig:
     test_bank: str = ""
     calibration: str = ""                 # e1: evaluate test with this frozen file; e2: the rules to switch by
     recalibrate: bool = False             # e1: replace an existing out/calibration.json
+    calibrate_by: str = "f1"              # e1: dev metric the rule is chosen by: f1 (the paper's) | oneshot_f1
     bootstrap: int = 2000                 # hierarchical-bootstrap replicates
     L_grid: list[int] = field(default_factory=lambda: list(DEFAULT_L_GRID))
     readouts: list[str] = field(default_factory=lambda: ["full"])  # BPT readouts, one method row each
@@ -46,6 +47,7 @@ class EvaluateConfig:
     control: str = "learned"              # learned: the policy acts | scripted: the testbed expert acts, the
     expert_noise: float = 0.0             #   policy only scores (isolates *when*); the expert's noise level
     horizon: int = 0                      # 0 = the paper's T_max (600 single / 1800 composite); smoke runs only
+    overwrite: bool = False               # e2: start --out afresh (its records were run with other settings)
     # --- audit -------------------------------------------------------------------------------------
     export: str = ""
     bank: str = ""
@@ -70,6 +72,7 @@ class EvaluateConfig:
         for r in self.readouts:
             require_choice(r, "readouts", BPT_READOUTS)
         require_choice(self.readout, "readout", BPT_READOUTS)
+        require_choice(self.calibrate_by, "calibrate_by", CRITERIA)
         for s in self.switching:
             require_choice(s, "switching", ("fs", "cd"))
         if self.mode == "e1":

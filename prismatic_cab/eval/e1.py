@@ -6,11 +6,21 @@ cannot leak test data into (theta, L). Both are pure functions of score records 
 they evaluate any detector, not just this stack's exports.
 
 Outputs (``out_dir``): ``calibration.json`` (``calibration.CalibrationFile``), ``results.json`` and
-``table.md``. ``results.json``: ``{"delta", "n_bootstrap", "seed", "n_episodes", "groups",
-"reference", "methods": {m: {"calibration": {kernel, theta, L, H}, "dev": {...}, "test": {tp, fn,
-fp, tn, precision, recall, f1, false_completion, group_f1 {g: f1}, r_worst}, "ci": {metric: [lo,
-hi], "group_f1": {g: [lo, hi]}}}}, "paired": {"ref - m": {metric: {"diff", "ci"}}}}``; every rate
-is a fraction in [0, 1], undefined values are null.
+``table.md``. ``results.json``: ``{"delta", "n_bootstrap", "seed", "n_episodes", "n_events",
+"always_fire_f1", "calibrated_by", "groups", "reference", "methods": {m: {"calibration": {kernel,
+theta, L, H}, "dev": {...}, "test": {tp, fn, fp, tn, precision, recall, f1, false_completion,
+group_f1 {g: f1}, r_worst, oneshot {tp, fn, fp, tn, premature, late, precision, recall, f1},
+step_auroc, step_ap, step_base_rate}, "ci": {metric: [lo, hi], "group_f1": {g: [lo, hi]}}}},
+"paired": {"ref - m": {metric: {"diff", "ci"}}}}``; every rate is a fraction in [0, 1], undefined
+values are null. ``ci`` and ``paired`` also hold ``oneshot_f1``, ``step_auroc`` and ``step_ap``.
+A method's ``dev`` (in calibration.json) holds the paper's dev counts and rates of its rule, plus
+``oneshot``, ``step_auroc``, ``step_ap`` and ``ci.step_ap`` on dev.
+
+Beside the paper's E1 (never instead; issue 17): the one-shot E1 of the same frozen rule (the first
+trigger decides, ``metrics.oneshot_outcome``), the threshold-free step AUROC / AP of the raw score
+(``step_ranking``), and the bank's always-fire F1 2E / (2E + N) in the table header -- the floor a
+detector must clear on that bank. ``calibrate_by="oneshot_f1"`` chooses the rules by the one-shot
+F1 (``calibration``); the criterion is recorded, and a frozen file is reused only for its own.
 
 Choices where the issue is silent (written down here):
 - ``method_info`` maps a method to any of ``head``, ``kernel``, ``readout``, ``K`` and
@@ -34,15 +44,33 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.bootstrap import DEFAULT_REPLICATES, bootstrap_e1, format_pm
+from prismatic_cab.eval.bootstrap import (
+    DEFAULT_REPLICATES,
+    bootstrap_e1,
+    ci_pair,
+    format_pm,
+    percentile_ci,
+    replicate_weights,
+)
 from prismatic_cab.eval.calibration import (
     DEFAULT_L_GRID,
     CalibrationEntry,
     CalibrationFile,
     calibrate,
+    check_criterion,
 )
-from prismatic_cab.eval.metrics import DELTA, GROUPS, E1Indicators, e1_summary, episode_indicators
+from prismatic_cab.eval.metrics import (
+    DELTA,
+    GROUPS,
+    E1Indicators,
+    always_fire_f1,
+    e1_summary,
+    episode_indicators,
+    oneshot_indicators,
+    oneshot_summary,
+)
 from prismatic_cab.eval.scores_io import ScoreRecord, group_by_method, read_scores
+from prismatic_cab.eval.step_ranking import PooledSteps
 from prismatic_cab.eval.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
@@ -73,16 +101,38 @@ def _records(x: Sequence[ScoreRecord] | str | Path) -> list[ScoreRecord]:
     return read_scores(x) if isinstance(x, (str, Path)) else list(x)
 
 
+def dev_detection_metrics(records: Sequence[ScoreRecord], rule: SwitchRule, delta: int = DELTA, *,
+                          bootstrap: int = DEFAULT_REPLICATES, seed: int = 0) -> dict:
+    """A rule's one-shot E1 and the raw score's step AUROC / AP (with ``ci.step_ap``) on one method's dev streams."""
+    recs = sorted(records, key=lambda r: r.episode)
+    scores, t_stars, tasks = [r.scores for r in recs], [r.t_star for r in recs], [r.task for r in recs]
+    oneshot = oneshot_summary(oneshot_indicators([triggers(s, rule) for s in scores], t_stars, tasks, delta))
+    pooled = PooledSteps.from_streams(scores, t_stars, delta)
+    point = pooled.point()
+    out = {"oneshot": oneshot, "step_auroc": _finite_or_none(point["auroc"]), "step_ap": _finite_or_none(point["ap"]),
+           "step_base_rate": float(pooled.positive.mean())}
+    if bootstrap:
+        lo, hi = percentile_ci(pooled.metrics(replicate_weights(tasks, bootstrap, seed))["ap"])
+        out["ci"] = {"step_ap": ci_pair(lo, hi)}
+    return out
+
+
+def _finite_or_none(x: float) -> float | None:
+    return None if np.isnan(x) else float(x)
+
+
 def calibrate_methods(dev_records: Sequence[ScoreRecord], *, L_grid: Sequence[int] = DEFAULT_L_GRID,
                       delta: int = DELTA, method_info: Mapping[str, Mapping] | None = None,
-                      H: int = 0) -> CalibrationFile:
-    """One frozen rule per method from its dev score streams."""
-    out = CalibrationFile(delta=delta)
+                      H: int = 0, criterion: str = "f1", bootstrap: int = DEFAULT_REPLICATES,
+                      seed: int = 0) -> CalibrationFile:
+    """One frozen rule per method from its dev score streams, chosen by ``criterion`` ("f1": the paper's)."""
+    out = CalibrationFile(delta=delta, criterion=check_criterion(criterion))
     for method, recs in group_by_method(dev_records).items():
         info = _info(method, method_info)
         cal = calibrate([r.scores for r in recs], [r.t_star for r in recs], info["kernel"], L_grid=L_grid,
-                        delta=delta, H=H)
-        out.add(CalibrationEntry(method, cal.rule, info["head"], info.get("K"), info.get("readout"), cal.dev,
+                        delta=delta, H=H, criterion=criterion)
+        dev = {**cal.dev, **dev_detection_metrics(recs, cal.rule, delta, bootstrap=bootstrap, seed=seed)}
+        out.add(CalibrationEntry(method, cal.rule, info["head"], info.get("K"), info.get("readout"), dev,
                                  cal.grid, info.get("learnable")))
     return out
 
@@ -111,9 +161,14 @@ def default_reference(methods: Sequence[str]) -> str | None:
 
 def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: CalibrationFile | str | Path,
                 out_dir: str | Path | None = None, *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0,
-                reference_method: str | None = None, method_info: Mapping[str, Mapping] | None = None) -> dict:
-    """Evaluate frozen rules on test score streams (no recalibration possible); writes results if ``out_dir``."""
+                reference_method: str | None = None, method_info: Mapping[str, Mapping] | None = None,
+                calibrate_by: str | None = None) -> dict:
+    """Evaluate frozen rules on test score streams (no recalibration possible); writes results if ``out_dir``.
+
+    ``calibrate_by`` (if given) must be the criterion the frozen file was chosen by."""
     cal = calibration if isinstance(calibration, CalibrationFile) else CalibrationFile.load(calibration)
+    if calibrate_by is not None:
+        cal.check_criterion(calibrate_by)
     by_method = group_by_method(_records(test_records))
     if not by_method:
         raise ValueError("no test score records to evaluate")
@@ -126,16 +181,21 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
         else:
             rules[m] = cal.entry(m).rule
     episodes, tasks, t_stars = _aligned(by_method)
-    indicators = {}
+    indicators, oneshot, steps = {}, {}, {}
     for m in methods:
         rec = {r.episode: r for r in by_method[m]}
-        rows = [episode_indicators(triggers(rec[e].scores, rules[m]), rec[e].t_star, cal.delta) for e in episodes]
+        fired = [triggers(rec[e].scores, rules[m]) for e in episodes]
+        rows = [episode_indicators(f, t, cal.delta) for f, t in zip(fired, t_stars)]
         arr = np.array(rows, dtype=bool).reshape(len(episodes), 3)
         indicators[m] = E1Indicators(arr[:, 0], arr[:, 1], arr[:, 2], np.asarray(tasks, dtype=object))
+        oneshot[m] = oneshot_indicators(fired, t_stars, tasks, cal.delta)
+        steps[m] = PooledSteps.from_streams([rec[e].scores for e in episodes], t_stars, cal.delta)
     reference = reference_method if reference_method is not None else default_reference(methods)
-    boot = bootstrap_e1(indicators, bootstrap, seed, reference)
+    boot = bootstrap_e1(indicators, bootstrap, seed, reference, oneshot=oneshot, steps=steps)
+    n_events = int(sum(t is not None for t in t_stars))
     results = {"delta": cal.delta, "n_bootstrap": int(bootstrap), "seed": seed, "n_episodes": len(episodes),
-               "n_events": int(sum(t is not None for t in t_stars)), "groups": boot["groups"],
+               "n_events": n_events, "always_fire_f1": always_fire_f1(n_events, len(episodes)),
+               "calibrated_by": cal.criterion, "groups": boot["groups"],
                "reference": reference, "calibration_file": str(cal.path) if cal.path else None,
                "methods": {}, "paired": boot["paired"]}
     for m in methods:
@@ -144,6 +204,9 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
         test = {k: summary[k] for k in ("tp", "fn", "fp", "tn")}
         test.update({k: point[k] for k in ("precision", "recall", "f1", "false_completion")})
         test["group_f1"], test["r_worst"] = point["group_f1"], point["r_worst"]
+        test["oneshot"] = oneshot_summary(oneshot[m])
+        test["step_auroc"], test["step_ap"] = point["step_auroc"], point["step_ap"]
+        test["step_base_rate"] = float(steps[m].positive.mean())
         results["methods"][m] = {"calibration": rules[m].to_json(), "dev": cal.entry(m).dev, "test": test,
                                  "ci": boot["methods"][m]["ci"]}
     if out_dir is not None:
@@ -156,7 +219,8 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
 def run_e1(dev_records: Sequence[ScoreRecord] | str | Path, test_records: Sequence[ScoreRecord] | str | Path,
            out_dir: str | Path, *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0,
            L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, reference_method: str | None = None,
-           method_info: Mapping[str, Mapping] | None = None, recalibrate: bool = False) -> dict:
+           method_info: Mapping[str, Mapping] | None = None, recalibrate: bool = False,
+           calibrate_by: str = "f1") -> dict:
     """Calibrate on dev, freeze to ``out_dir/calibration.json``, evaluate on test (results.json, table.md)."""
     out_dir = Path(out_dir)
     cal_path = out_dir / CALIBRATION_FILE
@@ -168,7 +232,8 @@ def run_e1(dev_records: Sequence[ScoreRecord] | str | Path, test_records: Sequen
     if shared:
         raise ValueError(f"dev and test share episode ids {shared[:5]} ({len(shared)} in all); "
                          f"calibration must not see test episodes")
-    cal = calibrate_methods(dev, L_grid=L_grid, delta=delta, method_info=method_info)
+    cal = calibrate_methods(dev, L_grid=L_grid, delta=delta, method_info=method_info, criterion=calibrate_by,
+                            bootstrap=bootstrap, seed=seed)
     cal.save(cal_path)
     return evaluate_e1(test, cal, out_dir, bootstrap=bootstrap, seed=seed, reference_method=reference_method,
                        method_info=method_info)
@@ -189,26 +254,39 @@ def e1_table(results: Mapping) -> str:
         return pick(vals) if vals else None
 
     best_f1, best_fc, best_r = best("f1", max), best("false_completion", min), best("r_worst", min)
+    best_ap = best("step_ap", max)
+    best_os = max((v["test"]["oneshot"]["f1"] for v in methods.values()), default=None)
+    base = next(iter(methods.values()))["test"]["step_base_rate"] if methods else None
     lines = [f"E1 on {results['n_episodes']} test episodes ({results['n_events']} with an event), Δ = "
              f"{results['delta']}; 95% hierarchical-bootstrap CIs ({results['n_bootstrap']} replicates) as ± "
-             f"half-width; single global (θ, L) per method calibrated on dev.", "",
-             f"| Method | E1: F1↑ | E1: FP↓ | E1: F1 ({label})↑ | E1: R_worst↓ | θ | L |",
-             "|---|---|---|---|---|---|---|"]
+             f"half-width; single global (θ, L) per method calibrated on dev by {results['calibrated_by']}. "
+             f"Always-fire F1 on this bank: {format_pm(results['always_fire_f1'])} (2E / (2E + N)); one-shot F1 "
+             f"reads the first trigger only; step AUROC / AP rank the raw per-step score (in-window base rate "
+             f"{format_pm(base, percent=False, digits=3)}).", "",
+             f"| Method | E1: F1↑ | E1: FP↓ | E1: F1 ({label})↑ | E1: R_worst↓ | One-shot F1↑ | Premature↓ | "
+             "Step AUROC↑ | Step AP↑ | θ | L |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m, v in methods.items():
         t, ci = v["test"], v["ci"]
         gf = "/".join(format_pm(t["group_f1"].get(g)) if g in t["group_f1"] else "—" for g in groups)
+        os_, n_ev = t["oneshot"], t["tp"] + t["fn"]
         lines.append("| " + " | ".join([
             m, _bold_if(format_pm(t["f1"], ci["f1"]), t["f1"] == best_f1),
             _bold_if(format_pm(t["false_completion"], ci["false_completion"]),
                      t["false_completion"] is not None and t["false_completion"] == best_fc),
             gf, _bold_if(format_pm(t["r_worst"], ci["r_worst"]), t["r_worst"] is not None and t["r_worst"] == best_r),
+            _bold_if(format_pm(os_["f1"], ci.get("oneshot_f1")), os_["f1"] == best_os),
+            f"{os_['premature']}/{n_ev}",
+            format_pm(t["step_auroc"], ci.get("step_auroc"), percent=False, digits=3),
+            _bold_if(format_pm(t["step_ap"], ci.get("step_ap"), percent=False, digits=3),
+                     t["step_ap"] is not None and t["step_ap"] == best_ap),
             f"{v['calibration']['theta']:.4g}", str(v["calibration"]["L"])]) + " |")
     if results.get("paired"):
         lines += ["", f"Paired differences (percentage points, same resampled episodes): {results['reference']} "
                       "minus each method; [2.5, 97.5] percentiles.", "",
-                  "| Difference | ΔF1 | ΔFP | ΔR_worst |", "|---|---|---|---|"]
+                  "| Difference | ΔF1 | ΔFP | ΔR_worst | ΔOne-shot F1 | ΔStep AP (×100) |", "|---|---|---|---|---|---|"]
         for name, d in results["paired"].items():
-            cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst")]
+            cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst", "oneshot_f1", "step_ap")]
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

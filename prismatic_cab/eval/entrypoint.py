@@ -43,6 +43,8 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     from prismatic_cab.eval.e1 import evaluate_e1, run_e1
 
     frozen = CalibrationFile.load(cfg.calibration) if cfg.calibration else None
+    if frozen is not None:
+        frozen.check_criterion(cfg.calibrate_by)  # before any scoring: a refused run writes nothing more
     method_info, speeds = None, {}
     if cfg.exports:
         from prismatic_cab.eval.e1_exports import score_exports
@@ -56,11 +58,12 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
         dev_scores, test_scores = cfg.dev_scores or None, cfg.test_scores
     if frozen is not None:
         results = evaluate_e1(test_scores, frozen, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
-                              method_info=method_info)
+                              method_info=method_info, calibrate_by=cfg.calibrate_by)
     else:
         try:
             results = run_e1(dev_scores, test_scores, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
-                             L_grid=cfg.L_grid, method_info=method_info, recalibrate=cfg.recalibrate)
+                             L_grid=cfg.L_grid, method_info=method_info, recalibrate=cfg.recalibrate,
+                             calibrate_by=cfg.calibrate_by)
         except FileExistsError as err:
             raise ValueError(f"{err} (or --recalibrate true)") from None
     return {"mode": "e1", "out": str(out), "methods": {m: r["test"]["f1"] for m, r in results["methods"].items()},

@@ -10,6 +10,12 @@ E1 (switching OFF, Delta = 20): per episode ``has_event`` (t* exists), ``has_any
 the window clipped to the episode). TP = event & hit, FN = event & ~hit, FP = ~event & any,
 TN = ~event & ~any (an event episode that only triggers outside the window is an FN, not an FP).
 
+One-shot E1 (beside the paper's, never instead): a deployed CaB-When switch acts on its *first*
+trigger, so an episode's outcome is read at its first Complete(t) only: TP if it lies in the window,
+premature if before t* - Delta, late if after t* + Delta or absent (FN = premature + late); for a
+no-event episode FP if it triggers at all, else TN (the same as the paper's). Always-fire, which
+wins the paper's F1 on event-rich banks, triggers at step 0 and is premature wherever t* > Delta.
+
 Choices where the paper is silent (written down here):
 - precision, recall and F1 are 0 when their denominator is 0 (no trigger / no event / neither);
   F1 is computed as 2TP / (2TP + FP + FN), equal to 2PR/(P+R), exactly tie-comparable in floats.
@@ -180,6 +186,72 @@ def r_worst(group_f1_by_method: Mapping[str, Mapping[str, float]]) -> dict[str, 
     table = np.array([[group_f1_by_method[m][g] for g in common] for m in methods], dtype=np.float64)
     regret = worst_case_regret(table.reshape(len(methods), len(common)))
     return {m: float(r) for m, r in zip(methods, regret)}
+
+
+# ------------------------------------------------------------------------------- one-shot E1
+ONESHOT_OUTCOMES: tuple[str, ...] = ("tp", "premature", "late", "fp", "tn")
+
+
+def oneshot_outcome(fired: np.ndarray, t_star: int | None, delta: int = DELTA) -> str:
+    """One episode's one-shot outcome (one of ``ONESHOT_OUTCOMES``) from its Complete(t) array."""
+    fired = np.asarray(fired, dtype=bool)
+    if fired.ndim != 1 or fired.size == 0:
+        raise ValueError(f"expected a non-empty 1-D trigger array, got shape {fired.shape}")
+    first = int(np.argmax(fired)) if fired.any() else None
+    if t_star is None:
+        return "tn" if first is None else "fp"
+    lo, hi = window_bounds(int(t_star), fired.size, delta)
+    if first is None or first > hi:
+        return "late"
+    return "premature" if first < lo else "tp"
+
+
+@dataclass(frozen=True)
+class OneShotIndicators:
+    """Per-episode one-shot outcomes of one method on one bank (episode order shared by all methods)."""
+
+    outcome: np.ndarray  # (N,) str, one of ONESHOT_OUTCOMES
+    tasks: np.ndarray    # (N,) str, "group:target"
+
+    def __post_init__(self) -> None:
+        outcome = np.asarray(self.outcome, dtype=object)
+        if outcome.shape != (len(self.tasks),):
+            raise ValueError(f"OneShotIndicators.outcome has shape {outcome.shape}, expected ({len(self.tasks)},)")
+        bad = sorted(set(outcome.tolist()) - set(ONESHOT_OUTCOMES))
+        if bad:
+            raise ValueError(f"OneShotIndicators: unknown outcome(s) {bad}; expected {ONESHOT_OUTCOMES}")
+        object.__setattr__(self, "outcome", outcome)
+        object.__setattr__(self, "tasks", np.asarray(self.tasks, dtype=object))
+
+    def outcome_columns(self) -> np.ndarray:
+        """(N, 6) float indicators TP / FN / FP / TN / premature / late (what the bootstrap re-sums)."""
+        o = self.outcome
+        premature, late = o == "premature", o == "late"
+        return np.stack([o == "tp", premature | late, o == "fp", o == "tn", premature, late],
+                        axis=1).astype(np.float64)
+
+
+def oneshot_indicators(fired: Sequence[np.ndarray], t_stars: Sequence[int | None], tasks: Sequence[str],
+                       delta: int = DELTA) -> OneShotIndicators:
+    """OneShotIndicators of a bank from each episode's Complete(t) array."""
+    if not len(fired) == len(t_stars) == len(tasks):
+        raise ValueError(f"{len(fired)} trigger arrays, {len(t_stars)} t* and {len(tasks)} tasks: lengths differ")
+    outcome = np.array([oneshot_outcome(f, t, delta) for f, t in zip(fired, t_stars)], dtype=object)
+    return OneShotIndicators(outcome.reshape(len(fired)), np.asarray(tasks, dtype=object))
+
+
+def oneshot_summary(ind: OneShotIndicators) -> dict:
+    """Counts (tp, fn, fp, tn, premature, late) and precision / recall / F1 of the first triggers."""
+    tp, fn, fp, tn, premature, late = ind.outcome_columns().sum(axis=0)
+    rates = e1_from_counts(tp, fn, fp, tn)
+    return {"tp": int(tp), "fn": int(fn), "fp": int(fp), "tn": int(tn), "premature": int(premature),
+            "late": int(late), **{k: float(rates[k]) for k in ("precision", "recall", "f1")}}
+
+
+def always_fire_f1(n_events: int, n_episodes: int) -> float:
+    """The paper's F1 of a rule that fires at every step: 2E / (2E + N), N the episodes without an event."""
+    n_none = n_episodes - n_events
+    return float(e1_from_counts(n_events, 0, n_none, 0)["f1"])
 
 
 # ----------------------------------------------------------------------------------------- E2

@@ -10,7 +10,8 @@ The checkpoint is verified against its ``checksums.json`` before it is read, a s
 read is one ``CheckpointError`` line (DCP's ``CheckpointException`` is a ``BaseException``), and
 non-finite weights are refused rather than exported. The checkpoint (and the training data's
 manifest) may be an fsspec URL, e.g. a run dir on ``s3://`` (``training/location.py``); the
-export itself is written to a local folder.
+export itself is written to a local folder. ``config.json`` records the training's wandb run id (the
+checkpoint's train state's, ``training/wandb_run.py``), or null: which curve the weights came from.
 """
 
 from __future__ import annotations
@@ -77,13 +78,17 @@ def export_checkpoint(checkpoint: str | Path | Location, out: str | Path) -> dic
     bad = [k for k, v in state["model"].items() if not torch.isfinite(v).all()]
     if bad:
         raise CheckpointError(f"{checkpoint}: non-finite values in {', '.join(bad[:3])}; not exported")
+    # checkpoints written before the wandb run id was recorded have no key: no run is known for them
+    wandb_run_id = train_state["wandb_run_id"] if "wandb_run_id" in train_state else None
     return write_export(policy, state["model"], training_preprocessing(cfg), out,
-                        {"source_checkpoint": checkpoint.resolve(), "step": train_state["step"]})
+                        {"source_checkpoint": checkpoint.resolve(), "step": train_state["step"]},
+                        wandb_run_id=wandb_run_id)
 
 
 def write_export(policy, trained: dict[str, torch.Tensor], preprocessing: FramePreprocessing, out: str | Path,
-                 source: dict) -> dict:
-    """Write an export of ``policy``'s trainable tensors ``trained``; ``source`` says where they came from."""
+                 source: dict, wandb_run_id: str | None = None) -> dict:
+    """Write an export of ``policy``'s trainable tensors ``trained``; ``source`` says where they came from,
+    ``wandb_run_id`` the wandb run of their training (None: none, e.g. an untrained policy)."""
     out = Path(out)
     cfg_model = policy.cfg
     tensors = {k: v.detach().contiguous() for k, v in trained.items()}
@@ -93,7 +98,7 @@ def write_export(policy, trained: dict[str, torch.Tensor], preprocessing: FrameP
     save_file(tensors, str(tmp), metadata={"format": EXPORT_FORMAT})
     tmp.replace(weights)
     atomic_write_json(out / "config.json", {"model": draccus.encode(cfg_model), "format": EXPORT_FORMAT,
-                                            "preprocessing": preprocessing.to_json()})
+                                            "preprocessing": preprocessing.to_json(), "wandb_run_id": wandb_run_id})
     groups = policy.module_groups()
     manifest = {
         "format": EXPORT_FORMAT,

@@ -2,11 +2,22 @@
 
 Under ``torchrun`` the rank/world come from the environment (multi-node: torchrun's rendezvous);
 a plain ``python`` run is one rank on an in-memory store (no network). CUDA -> NCCL, CPU -> gloo.
+
+``accelerate launch`` works where it is torchrun underneath (``--multi_gpu --num_processes N``, or an accelerate
+config with ``distributed_type: MULTI_GPU``; on a CPU-only machine too: the ranks then use the CPU and gloo) and
+sets the same rank variables; training is then bit-identical to torchrun's. What the stack does itself is
+refused when accelerate was asked to do it too, in one line naming the option (``check_accelerate_env``):
+its FSDP plugin (FSDP2 is applied by ``fsdp.py``; a second wrapping would shard the shards), DeepSpeed,
+Megatron-LM, its parallelism config, mixed precision (``--precision``) and dynamo. So is a launch that
+started a single process for ``--num_processes`` > 1 (``--cpu``, or no ``--multi_gpu`` on a machine without
+GPUs: accelerate's simple launcher, which runs multi-CPU jobs only under mpirun), which would otherwise
+train on one rank without a word.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -44,7 +55,54 @@ def resolve_device(choice: str) -> str:
     return choice
 
 
+_TRUE = ("1", "true", "yes", "y", "on")
+
+#: accelerate's launch options that would do what the stack does itself: (env var, option, why not)
+_ACCELERATE_REFUSED = (
+    ("ACCELERATE_USE_FSDP", "--use_fsdp / distributed_type: FSDP",
+     "the stack applies FSDP2 itself (training/fsdp.py) and accelerate's FSDP plugin would wrap the model again"),
+    ("ACCELERATE_USE_DEEPSPEED", "--use_deepspeed / distributed_type: DEEPSPEED",
+     "the stack shards with its own FSDP2 and optimizers; DeepSpeed would replace both"),
+    ("ACCELERATE_USE_MEGATRON_LM", "--use_megatron_lm / distributed_type: MEGATRON_LM",
+     "the stack shards with its own FSDP2"),
+    ("ACCELERATE_USE_PARALLELISM_CONFIG", "--use_parallelism_config",
+     "the stack builds its own mesh (--replicate_degree for HSDP)"),
+)
+
+
+def check_accelerate_env(env: Mapping[str, str], device: str) -> str:
+    """Refuse accelerate launch options the stack would not honour or would double; returns the device choice
+    (``auto`` becomes ``cpu`` under ``accelerate launch --cpu``)."""
+    for var, option, why in _ACCELERATE_REFUSED:
+        if env.get(var, "").strip().lower() in _TRUE:
+            raise ValueError(f"accelerate launch {option} ({var}={env[var]}): {why}; launch without it, e.g. "
+                             "accelerate launch --multi_gpu --num_processes N vla_scripts/train.py ...")
+    precision = env.get("ACCELERATE_MIXED_PRECISION", "no").strip().lower()
+    if precision not in ("", "no"):
+        raise ValueError(f"accelerate launch --mixed_precision {precision} (ACCELERATE_MIXED_PRECISION="
+                         f"{env['ACCELERATE_MIXED_PRECISION']}): the stack sets its precision itself; launch with "
+                         "--mixed_precision no and use --precision bf16|fp32")
+    dynamo = env.get("ACCELERATE_DYNAMO_BACKEND", "no").strip().lower()
+    if dynamo not in ("", "no"):
+        raise ValueError(f"accelerate launch --dynamo_backend {dynamo} (ACCELERATE_DYNAMO_BACKEND="
+                         f"{env['ACCELERATE_DYNAMO_BACKEND']}): the stack does not compile its model; launch with "
+                         "--dynamo_backend no")
+    launched_by_accelerate = "ACCELERATE_MIXED_PRECISION" in env or "ACCELERATE_USE_CPU" in env
+    if launched_by_accelerate and "MASTER_ADDR" in env and "WORLD_SIZE" not in env:
+        raise ValueError("accelerate launch started this as its only process although --num_processes (or "
+                         "--num_machines) is > 1: with --cpu, or without --multi_gpu on a machine without GPUs, "
+                         "accelerate runs the script once (multi-CPU only under mpirun); use accelerate launch "
+                         "--multi_gpu --num_processes N (the ranks use the CPU and gloo where there is no GPU) "
+                         "or torchrun --nproc_per_node N")
+    if env.get("ACCELERATE_USE_CPU", "").strip().lower() in _TRUE:
+        if device == "cuda":
+            raise ValueError("device: 'cuda' was requested but accelerate launch --cpu asks for the CPU")
+        return "cpu"
+    return device
+
+
 def init_distributed(device: str = "auto", backend: str = "auto", replicate_degree: int = 1) -> DistContext:
+    device = check_accelerate_env(os.environ, device)
     device_type = resolve_device(device)
     backend = ("nccl" if device_type == "cuda" else "gloo") if backend == "auto" else backend
     rank, world = int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))

@@ -11,6 +11,9 @@ file -- on log steps at most every ``UPLOAD_EVERY_S`` seconds, and always on che
 (``flush``) and at the end (``close``). A run killed between uploads loses at most those lines
 past its last checkpoint, which a resume drops anyway (lines past the resumed step are dropped,
 see ``MetricsLog``). Uploads are host I/O on log steps only: no device sync is added.
+
+With ``--wandb.mode offline|online`` every record also goes to rank 0's wandb run under the same names: one
+run per run dir, continued by every resume, each step once (``wandb_run.py``).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from pathlib import Path
 import torch
 
 from prismatic_cab.training.location import Location
+from prismatic_cab.training.wandb_run import WandbRun, resolve_run_id, store_run_id
 from prismatic_cab.util.io import atomic_write_text
 
 #: on an object store, ``metrics.jsonl`` is re-uploaded at most this often (seconds) between checkpoints
@@ -50,19 +54,24 @@ def peak_memory_bytes(device: torch.device) -> int:
 class MetricsLog:
     """Rank 0 writes; on resume, lines past the resumed step (from a crashed run) are dropped first.
 
-    ``path`` is the local file appended to: ``run_dir/metrics.jsonl`` itself, or the spool of a URL's."""
+    ``path`` is the local file appended to: ``run_dir/metrics.jsonl`` itself, or the spool of a URL's.
+    ``wandb_run_id`` is the run dir's wandb run id (``wandb_run.py``): None on other ranks, and with wandb
+    disabled in a run dir that never had one; ``saved_state`` is the resumed checkpoint's train state, whose
+    id serves when the run dir lost its own."""
 
     def __init__(self, run_dir: str | Path | Location, enabled: bool, resume_step: int | None, wandb_cfg=None,
-                 config: dict | None = None) -> None:
+                 config: dict | None = None, saved_state: dict | None = None) -> None:
         self.target = Location(run_dir) / "metrics.jsonl"
         self._spool_dir = None if self.target.local is not None or not enabled else \
             Path(tempfile.mkdtemp(prefix="metrics-spool-"))
         self.path = self.target.local if self._spool_dir is None else self._spool_dir / "metrics.jsonl"
         self.enabled = enabled
-        self._wandb = None
+        self.wandb_run_id: str | None = None
+        self._wandb: WandbRun | None = None
         self._uploaded = 0.0
         if not enabled:
             return
+        kept = []
         if resume_step is not None and self.target.exists():
             kept = [line for line in self.target.read_text().splitlines()
                     if line.strip() and json.loads(line)["step"] <= resume_step]
@@ -70,14 +79,13 @@ class MetricsLog:
         elif resume_step is None:
             atomic_write_text(self.path, "")
         self.flush()
-        if wandb_cfg is not None and wandb_cfg.mode != "disabled":
-            try:
-                import wandb
-            except ImportError as err:
-                raise ValueError("wandb.mode is not 'disabled' but wandb is not installed: "
-                                 "pip install -e '.[wandb]'") from err
-            self._wandb = wandb.init(project=wandb_cfg.project, entity=wandb_cfg.entity, mode=wandb_cfg.mode,
-                                     dir=str(self.path.parent), config=config, resume="allow")
+        if wandb_cfg is not None:
+            run_dir = Location(run_dir)
+            self.wandb_run_id = resolve_run_id(run_dir, wandb_cfg.mode, resume_step, saved_state)
+            if wandb_cfg.mode != "disabled":
+                store_run_id(run_dir, self.wandb_run_id)
+                self._wandb = WandbRun(wandb_cfg, self.wandb_run_id, self.path.parent, config,
+                                       resumed=resume_step is not None, kept=[json.loads(line) for line in kept])
 
     def log(self, record: dict) -> None:
         if not self.enabled:
@@ -87,7 +95,7 @@ class MetricsLog:
         if time.monotonic() - self._uploaded >= UPLOAD_EVERY_S:
             self.flush()
         if self._wandb is not None:
-            self._wandb.log(record, step=record["step"])
+            self._wandb.log(record)
 
     def flush(self) -> None:
         """Upload the spool to a URL run dir (the whole file, one PUT); nothing to do for a local one."""

@@ -12,7 +12,7 @@ import subprocess
 
 import pytest
 import torch
-from test_training import ROOT, TRAIN, base_args, exported, losses
+from test_training import ROOT, exported, losses
 from test_wandb import accelerate, isolated_env, launched  # noqa: F401 (a fixture)
 
 from prismatic_cab.training.distributed import check_accelerate_env
@@ -69,12 +69,21 @@ def test_plain_accelerate_launches_pass_and_cpu_is_honoured():
         check_accelerate_env(SIMPLE_CPU, "auto")
 
 
-def test_accelerate_launch_cpu_with_two_processes_is_one_error_line(demo_shards, tmp_path):
+# what train.py does before anything else (parse, then init_distributed under run_cli), without its heavy imports
+INIT_ONLY = """
+import sys
+from prismatic_cab.training.distributed import init_distributed
+from prismatic_cab.util.cli import run_cli
+run_cli(lambda argv: init_distributed().teardown(), sys.argv[1:], finalize=False)
+"""
+
+
+def test_accelerate_launch_cpu_with_two_processes_is_one_error_line(tmp_path):
     """The literal ``accelerate launch --num_processes 2 --cpu``: one process, which would train alone."""
-    cmd = accelerate("--num_processes", "2", "--cpu", str(TRAIN), *base_args(demo_shards, tmp_path / "run"))
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=isolated_env(tmp_path / "env"), cwd=ROOT,
-                          timeout=300)
-    assert proc.returncode != 0
+    script = tmp_path / "init_only.py"
+    script.write_text(INIT_ONLY)
+    proc = subprocess.run(accelerate("--num_processes", "2", "--cpu", str(script)), capture_output=True, text=True,
+                          env=isolated_env(tmp_path / "env"), cwd=ROOT, timeout=300)
+    assert proc.returncode != 0, proc.stderr[-2000:]  # the script exits 2; accelerate reports it as 1
     errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and "--multi_gpu --num_processes N" in errors[0], proc.stderr[-2000:]
-    assert not (tmp_path / "run").exists()  # refused before the run dir was touched

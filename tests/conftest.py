@@ -69,3 +69,21 @@ def demo_shards(tmp_path_factory):
     build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0.0,
                                    test_fraction=0.0, crop=CropConfig(pre_event=20, post_buffer=4)), progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def dev_shards(tmp_path_factory):
+    """A held-out shard folder (other recordings, other event times) for the trainer's dev pass."""
+    from prismatic_cab.conf.data import BuildShardsConfig, CropConfig
+    from prismatic_cab.data.shards.builder import build_shards
+    from prismatic_cab.data.vpt.synthetic import SyntheticSpec, write_synthetic_recording
+
+    root = tmp_path_factory.mktemp("dev_recordings")
+    for i in range(2):
+        write_synthetic_recording(root, SyntheticSpec(
+            f"v7/dev-s{i}-20220104-09000{i}", num_lines=70, seed=100 + i,
+            increments={"minecraft.mine_block:minecraft.oak_log": [35 + 3 * i]}))
+    out = tmp_path_factory.mktemp("dev_shards")
+    build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0.0,
+                                   test_fraction=0.0, crop=CropConfig(pre_event=20, post_buffer=4)), progress=False)
+    return out

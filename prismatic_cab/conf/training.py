@@ -102,9 +102,19 @@ class WandbConfig:
     mode: str = "disabled"               # disabled | offline | online (online needs a login and the network)
     project: str = "prismatic-cab"
     entity: str | None = None            # never defaulted: your own account/team, or none
+    # one wandb run per run dir (training/wandb_run.py): its id is created once and reused by every resume
+    name: str | None = None              # the run's display name (None: wandb picks one)
+    group: str | None = None             # groups runs in the UI, e.g. the seeds of one method
+    tags: list[str] = field(default_factory=list)  # '[a,b]'
 
     def __post_init__(self) -> None:
         require_choice(self.mode, "wandb.mode", ("disabled", "offline", "online"))
+        for name in ("name", "group"):
+            value = getattr(self, name)
+            require(value is None or (isinstance(value, str) and value.strip() != ""), f"wandb.{name}",
+                    "a non-empty string or null", value)
+        require(isinstance(self.tags, list) and all(isinstance(t, str) and 0 < len(t) <= 64 for t in self.tags),
+                "wandb.tags", "a list of strings of 1 to 64 characters (wandb's limit)", self.tags)
 
 
 @dataclass
@@ -123,7 +133,14 @@ class TrainConfig(ExperimentConfig):
     resume: bool = False                 # continue from run_dir's latest complete checkpoint
     resume_overrides: list[str] = field(default_factory=list)  # training fields a resume may change ('[max_steps]')
     overwrite: bool = False              # start afresh in a non-empty run_dir (deletes its checkpoints and metrics)
+    lease_timeout_s: float = 900.0       # URL run dirs: a lease whose heartbeat is older than this is stale
     log_interval: int = 1
+    # held-out curves (``training/dev_pass.py``): a fixed, seeded set of examples of a shard folder built from
+    # dev-split seeds, evaluated rank-parallel every ``dev_interval`` steps and at the last step
+    dev_shards: str = ""                 # a build_shards output folder of held-out recordings ("" = no dev pass)
+    dev_split: str = "all"               # its segments: all | train | dev | test (the split label build_shards gave)
+    dev_interval: int = 0                # steps between dev passes (0 = only at the last step)
+    dev_examples: int = 256              # examples per pass (the same ones every pass)
 
     device: str = "auto"                 # auto | cpu | cuda
     backend: str = "auto"                # auto (nccl on CUDA, gloo on CPU) | nccl | gloo
@@ -143,6 +160,13 @@ class TrainConfig(ExperimentConfig):
         require_choice(self.backend, "backend", ("auto", "nccl", "gloo"))
         require_choice(self.precision, "precision", ("auto", "bf16", "fp32"))
         require(self.replicate_degree >= 1, "replicate_degree", "an integer >= 1", self.replicate_degree)
+        require_choice(self.dev_split, "dev_split", ("all", "train", "dev", "test"))
+        require(isinstance(self.dev_interval, int) and self.dev_interval >= 0, "dev_interval", "an integer >= 0",
+                self.dev_interval)
+        require(isinstance(self.dev_examples, int) and self.dev_examples >= 1, "dev_examples", "an integer >= 1",
+                self.dev_examples)
+        require(_finite(self.lease_timeout_s) and self.lease_timeout_s > 0, "lease_timeout_s",
+                "a finite number of seconds > 0 (longer than any gap between log or save steps)", self.lease_timeout_s)
         require(not (self.resume and self.overwrite), "overwrite", "false with --resume true (resume keeps the run)",
                 self.overwrite)
 

@@ -26,12 +26,14 @@ from prismatic_cab.data.shards.format import decode_jpeg, load_npy
 from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.models.text import TextTokenizer
+from prismatic_cab.util.cli import RankLocalError
 
 _JITTER_STREAM = 0x7157  # keeps the jitter draws apart from any other (seed, index)-keyed draw
 
 
-class ShardError(RuntimeError):
-    pass
+class ShardError(RankLocalError):
+    """A corrupt or truncated sample, naming the shard, the sample and its first bad member. A refusal (one
+    ``error:`` line, exit 2; ``util.cli``), printed by the rank that read it, also from a DataLoader worker."""
 
 
 def load_manifest(root: str | Path) -> dict:
@@ -59,7 +61,7 @@ class CropDataset(torch.utils.data.Dataset):
         for shard in manifest["shards"]:
             index = self.folder.read_json(shard["index"])
             for sample in index["samples"]:
-                if sample["meta"]["split"] == split:
+                if split == "all" or sample["meta"]["split"] == split:
                     self.segments.append({"shard": shard["name"], **sample})
         rows = []
         for s, seg in enumerate(self.segments):
@@ -118,16 +120,19 @@ class CropDataset(torch.utils.data.Dataset):
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
         meta = seg["meta"]
+        member = "frames.jpgs"   # the member being read: a corrupt sample is refused naming its first bad member
         try:
             offsets = meta["frame_offsets"]
             lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
             frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],
                                                       offsets[i - meta["start"] + 1])) for i in lines])
+            member = "actions.npy"
             table = self._actions(s, seg)
         except ShardError:
             raise
         except Exception as err:  # PIL / numpy decoding errors
-            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: corrupt data ({err})") from err
+            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: {member}: corrupt data "
+                             f"({err})") from err
         steps = t + np.arange(self.chunk_len)
         valid = steps < meta["stop"]
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]

@@ -17,6 +17,7 @@ EXECUTION_FIELDS = (
     "run_dir", "resume", "resume_overrides", "overwrite", "data_root", "data.root", "data.num_workers",
     "data.prefetch_factor", "per_device_batch_size", "device", "backend", "activation_checkpointing",
     "reshard_after_forward", "replicate_degree", "log_interval", "save_interval", "keep_last", "wandb.",
+    "lease_timeout_s", "dev_shards", "dev_split", "dev_interval", "dev_examples",   # what is logged / how it is held
 )
 NEVER_OVERRIDABLE = ("model.", "optimizer.type")
 

@@ -8,7 +8,8 @@ steps take the same step. Gradients are reduced only on the last micro-batch. Me
 host only on log/save/last steps (``step_sync.py``); the BPT loss and accuracy per chunk position
 travel as extras in the same all-reduce (no extra sync). The run dir may be a local folder or an
 fsspec URL (``location.py``): on log and save steps rank 0 also refreshes its run-dir lease and
-uploads ``metrics.jsonl`` there (host I/O, throttled; nothing for a local folder).
+uploads ``metrics.jsonl`` there (host I/O, throttled; nothing for a local folder). With ``--dev_shards``
+a held-out pass (``dev_pass.py``) logs its own line on its steps, without touching the training state.
 """
 
 from __future__ import annotations
@@ -30,10 +31,12 @@ from prismatic_cab.models import get_policy, get_text_tokenizer
 from prismatic_cab.models.accounting import flops_per_token, image_tokens_per_frame
 from prismatic_cab.overwatch import get_overwatch
 from prismatic_cab.training.checkpoint import CheckpointManager, check_compatible, read_train_state
+from prismatic_cab.training.dev_pass import DevPass
 from prismatic_cab.training.distributed import DistContext
 from prismatic_cab.training.fsdp import apply_fsdp
 from prismatic_cab.training.labels import dataset_bpt_window
 from prismatic_cab.training.location import Location
+from prismatic_cab.training.matmul_peak import measure_matmul_flops
 from prismatic_cab.training.metrics import MetricsLog, peak_flops, peak_memory_bytes
 from prismatic_cab.training.nonfinite import check_finite_step
 from prismatic_cab.training.optim.materialize import get_optimizer
@@ -101,7 +104,7 @@ class TrainingStrategy(abc.ABC):
 
     def setup(self) -> None:
         cfg, ctx = self.cfg, self.ctx
-        self.run_lock = hold_run_dir(self.run_dir, ctx.rank, cfg.resume, cfg.overwrite, log)
+        self.run_lock = hold_run_dir(self.run_dir, ctx.rank, cfg.resume, cfg.overwrite, log, cfg.lease_timeout_s)
         torch.manual_seed(cfg.seed)
         self.policy, self.precision = self.build_model()
         self.params = [p for p in self.policy.parameters() if p.requires_grad]
@@ -116,6 +119,7 @@ class TrainingStrategy(abc.ABC):
                               drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=cfg.data.t_star_jitter)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
+        self.dev = self.build_dev_pass(tokenizer)
         self.checkpoints = CheckpointManager(self.run_dir, ctx.rank, cfg.keep_last)
         self.step, self.tokens_seen = 0, 0
         resume_step = None
@@ -134,10 +138,27 @@ class TrainingStrategy(abc.ABC):
             self.run_dir.mkdir()
             (self.run_dir / "config.yaml").write_text(draccus.dump(cfg))
             (self.run_dir / "config.json").write_json(draccus.encode(cfg))
-        self.metrics = MetricsLog(self.run_dir, ctx.is_rank_zero, resume_step, cfg.wandb, draccus.encode(cfg))
+        self.metrics = MetricsLog(self.run_dir, ctx.is_rank_zero, resume_step, cfg.wandb, draccus.encode(cfg),
+                                  saved_state=saved if cfg.resume else None)  # its wandb run id, if any
         self.flops_per_token = flops_per_token(self.policy)
         self.peak = peak_flops(ctx.device)
+        self.matmul_flops = measure_matmul_flops() if ctx.device.type == "cpu" else None
         self.sync, self.timer = StepSync(ctx.device, cfg.max_steps), PhaseTimer(ctx.device)
+
+    def build_dev_pass(self, tokenizer) -> DevPass | None:
+        """The held-out curves' examples (``dev_pass.py``), or None without ``--dev_shards``."""
+        cfg = self.cfg
+        if not cfg.dev_shards:
+            return None
+        same = Location(cfg.dev_shards, "dev_shards").resolve() == Location(cfg.shard_root, "data_root").resolve()
+        if same and cfg.dev_split in ("all", cfg.data.split):
+            raise ValueError(f"dev_shards: {cfg.dev_shards} is the training data folder and dev_split "
+                             f"{cfg.dev_split!r} includes the training split {cfg.data.split!r}; give a held-out "
+                             "shard folder, or --dev_split dev for this folder's dev split")
+        dataset = CropDataset(cfg.dev_shards, cfg.dev_split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
+                              dataset_bpt_window(cfg), cfg.model.max_text_len, cfg.model.backbone.image_size,
+                              seed=cfg.seed, drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=0)
+        return DevPass(cfg, self.ctx, dataset, Collator(tokenizer.pad_id), cfg.model.completion.head_id == "bpt")
 
     def release_run_dir(self) -> None:
         if self.run_lock is not None:
@@ -167,6 +188,8 @@ class TrainingStrategy(abc.ABC):
                     if self.step % cfg.log_interval == 0 or self.step == cfg.max_steps:
                         self.metrics.log(last)
                         self.heartbeat()
+                if self.dev is not None and self.dev.due(self.step):
+                    self.metrics.log(self.dev.run(self.policy, self.step))
                 if (cfg.save_interval and self.step % cfg.save_interval == 0) or self.step == cfg.max_steps:
                     self.save()
                     self.metrics.flush()
@@ -247,6 +270,10 @@ class TrainingStrategy(abc.ABC):
         record.update(bpt_position_metrics(totals.extras))
         if self.peak is not None:
             record["mfu"] = self.flops_per_token * totals.tokens / elapsed / (self.peak * ctx.world_size)
+        if self.matmul_flops is not None:   # CPU: against this box's own fp32 GEMM, measured at start-up
+            record["achieved_flops_per_s"] = self.flops_per_token * totals.tokens / elapsed
+            record["matmul_flops_per_s"] = self.matmul_flops * ctx.world_size
+            record["flops_efficiency"] = record["achieved_flops_per_s"] / record["matmul_flops_per_s"]
         timer.mark("metrics")
         return record
 
@@ -274,7 +301,8 @@ class TrainingStrategy(abc.ABC):
 
     def save(self) -> None:
         meta = {"step": self.step, "tokens_seen": self.tokens_seen, "world_size": self.ctx.world_size,
-                **identity(self.cfg), "config": draccus.encode(self.cfg)}
+                **identity(self.cfg), "config": draccus.encode(self.cfg),
+                "wandb_run_id": self.metrics.wandb_run_id}  # rank 0's (it writes train_state.json); or None
         path = self.checkpoints.save(self.step, self.policy, self.optimizer, self.stateful(), meta)
         log.info(f"saved {path}")
 

@@ -1,0 +1,97 @@
+"""The trainer's held-out pass (``training/dev_pass.py``): its metrics on schedule, and training left bit-identical."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_training import ROOT, base_args, in_process, torchrun
+
+from prismatic_cab.completion.bpt import BPTVocab
+from prismatic_cab.training.dev_pass import dev_example_indices, phase_of
+from prismatic_cab.training.distributed import init_distributed
+from prismatic_cab.util.ranking import auroc
+
+
+def records(run_dir):
+    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines()]
+    return [r for r in rows if "loss" in r], [r for r in rows if "dev_loss" in r]
+
+
+DEV = {"max_steps": 5, "save_interval": 0, "dev_interval": 2, "dev_examples": 12, "log_interval": 1}
+
+
+def test_dev_pass_logs_every_interval_and_the_last_step_and_leaves_training_bit_identical(demo_shards, dev_shards,
+                                                                                          tmp_path):
+    plain = in_process(demo_shards, tmp_path / "plain", **{k: v for k, v in DEV.items() if not k.startswith("dev")})
+    with_dev = in_process(demo_shards, tmp_path / "dev", dev_shards=dev_shards, **DEV)
+    train_a, dev_a = records(tmp_path / "plain")
+    train_b, dev_b = records(tmp_path / "dev")
+    assert not dev_a
+    assert [r["loss"] for r in train_a] == [r["loss"] for r in train_b]          # bit-identical
+    assert [r["grad_norm"] for r in train_a] == [r["grad_norm"] for r in train_b]
+    assert [r["step"] for r in dev_b] == [2, 4, 5]
+    for r in dev_b:
+        assert r["dev_examples"] == 12 and 0.0 < r["dev_loss"] < 50
+        assert {"dev_loss_bpt", "dev_loss_button", "dev_loss_mouse"} <= set(r)
+        assert {"dev_bpt_acc_before", "dev_bpt_acc_hit", "dev_bpt_acc_after", "dev_bpt_acc_ow", "dev_bpt_acc_pos0",
+                "dev_bpt_acc_pos1_5", "dev_window_auroc", "dev_seconds"} <= set(r)
+        parts = {k[len("dev_loss_"):] for k in r if k.startswith("dev_loss_")}
+        assert parts == {k[len("loss_"):] for k in train_b[0] if k.startswith("loss_")}
+    assert dev_b[0]["dev_loss"] != dev_b[-1]["dev_loss"]      # the model moved between passes
+    # the pass is a pure function of the weights: rerunning it on the trained model gives the last record again
+    ctx = init_distributed("cpu", "gloo")
+    try:
+        again = with_dev.dev.run(with_dev.policy, 5)
+    finally:
+        ctx.teardown()
+    assert {k: v for k, v in again.items() if k != "dev_seconds"} == \
+        {k: v for k, v in dev_b[-1].items() if k != "dev_seconds"}
+    assert plain.dev is None
+
+
+def test_two_ranks_give_the_same_training_losses_with_the_dev_pass_and_the_same_dev_metrics(demo_shards, dev_shards,
+                                                                                         tmp_path):
+    args = {"max_steps": 4, "save_interval": 0, "dev_examples": 10, "dev_interval": 2}
+    torchrun(2, base_args(demo_shards, tmp_path / "dev2", dev_shards=dev_shards, **args))
+    torchrun(2, base_args(demo_shards, tmp_path / "plain2", max_steps=4, save_interval=0))
+    in_process(demo_shards, tmp_path / "dev1", dev_shards=dev_shards, **args)
+    train2, dev2 = records(tmp_path / "dev2")
+    plain2, _ = records(tmp_path / "plain2")
+    _, dev1 = records(tmp_path / "dev1")
+    assert [r["loss"] for r in train2] == [r["loss"] for r in plain2]
+    assert [r["step"] for r in dev2] == [2, 4] and len(dev2) == 2      # logged once (rank 0), not per rank
+    for one, two in zip(dev1, dev2):   # 10 examples split 5 + 5 over 2 ranks (1 padded row each) = 10 on one rank
+        assert one["dev_examples"] == two["dev_examples"] == 10
+        assert two["dev_loss"] == pytest.approx(one["dev_loss"], rel=1e-4)
+        assert two["dev_window_auroc"] == pytest.approx(one["dev_window_auroc"], abs=1e-6)
+
+
+def test_dev_shards_that_are_the_training_folder_are_refused(demo_shards, tmp_path):
+    with pytest.raises(ValueError, match="is the training data folder"):
+        in_process(demo_shards, tmp_path / "run", dev_shards=demo_shards, max_steps=1)
+
+
+def test_dev_examples_are_fixed_distinct_and_seeded():
+    a = dev_example_indices(100, 30, seed=7)
+    assert np.array_equal(a, dev_example_indices(100, 30, seed=7)) and len(set(a.tolist())) == 30
+    assert not np.array_equal(a, dev_example_indices(100, 30, seed=8))
+    assert dev_example_indices(5, 30, seed=7).tolist() == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="no examples"):
+        dev_example_indices(0, 3, seed=0)
+
+
+def test_phases_of_bpt_labels():
+    vocab = BPTVocab(20)
+    ids = torch.as_tensor(vocab.labels(np.array([-30, -5, -1, 0, 1, 4, 19, 20])))
+    assert phase_of(ids, vocab).tolist() == [3, 0, 1, 1, 1, 2, 2, 3]
+
+
+def test_auroc_counts_ties_half():
+    assert auroc(np.array([1.0, 1.0]), np.array([1, 0])) == 0.5
+    assert auroc(np.array([3.0, 2.0, 2.0, 1.0]), np.array([1, 1, 0, 0])) == pytest.approx(0.875)
+    assert np.isnan(auroc(np.array([1.0, 2.0]), np.array([0, 0])))
+    assert ROOT.exists()

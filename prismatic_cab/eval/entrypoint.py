@@ -6,8 +6,9 @@
   ``results.json``, ``table.md``, ``videos/``.
 - ``audit``: one export on one bank -> a PNG per episode, ``audit.jsonl``, ``reliability.png`` +
   ``reliability.json``.
-Every run also writes ``evaluate_config_<mode>.json`` (the whole config); runs that query a policy
-write ``speed.json`` (measured frames/s or env-steps/s).
+Every finished run also writes ``evaluate_config_<mode>.json`` (the whole config; a refused run leaves the
+one of the last run that finished); runs that query a policy write ``speed.json`` (measured frames/s or
+env-steps/s). The folder is held (``util.folder_lock``) for the whole run: a second writer is refused.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import sys
 from pathlib import Path
 
 from prismatic_cab.eval.config import EvaluateConfig
+from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 
@@ -28,13 +30,15 @@ def run_evaluation(cfg: EvaluateConfig) -> dict:
 
         torch.set_num_threads(cfg.num_threads)  # small models: per-op thread sync costs more than it saves
     progress = sys.stderr.isatty()
-    atomic_write_json(out / f"evaluate_config_{cfg.mode}.json", dataclasses.asdict(cfg))
-    if cfg.mode == "e1":
-        summary = _e1(cfg, out, progress)
-    elif cfg.mode == "e2":
-        summary = _e2(cfg, out, progress)
-    else:
-        summary = _audit(cfg, out, progress)
+    with hold_output_folder(out):   # one writer per results folder (a second is refused naming the holder)
+        if cfg.mode == "e1":
+            summary = _e1(cfg, out, progress)
+        elif cfg.mode == "e2":
+            summary = _e2(cfg, out, progress)
+        else:
+            summary = _audit(cfg, out, progress)
+        # the config beside the results it produced, written once the run's checks passed and its results exist
+        atomic_write_json(out / f"evaluate_config_{cfg.mode}.json", dataclasses.asdict(cfg))
     return summary
 
 
@@ -80,7 +84,7 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
                              names=cfg.names or None, readout=cfg.readout, stride=cfg.stride, greedy=cfg.greedy,
                              seed=cfg.seed, batch_size=cfg.batch_size, videos_per_task=cfg.videos_per_task,
                              horizon=cfg.horizon or None, env=cfg.env, control=cfg.control,
-                             expert_noise=cfg.expert_noise, progress=progress)
+                             expert_noise=cfg.expert_noise, overwrite=cfg.overwrite, progress=progress)
     how = {r["export"]: bool(r["how_on"]) for r in records}
     summary = summarize_e2(records, cfg.bootstrap, cfg.seed, how=how)
     atomic_write_json(out / "results.json", {"entries": summary["entries"]})

@@ -18,9 +18,11 @@ from pathlib import Path
 import pytest
 
 from prismatic_cab.study import pipeline
+from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict, paired_against_constant
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
 from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish, scripted_overrun, wall_clock
+from prismatic_cab.training.curves import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 CLAIMS = ("(a) CaB-When has the lowest R_worst", "(b) the full kernel beats", "(c) CD cuts Overrun",
@@ -151,6 +153,24 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     verdicts = [line for line in report.splitlines() if line.startswith("- (")]
     assert len(verdicts) == 4 and all(v.startswith(f"- {c}") for v, c in zip(verdicts, CLAIMS)), verdicts
     assert all(any(f"**{w}**" in v for w in (HOLDS, FAILS, OPEN)) for v in verdicts), verdicts
+
+    # issue 17/18: held-out dev curves in every training, selection by dev step AP, one-shot E1 beside the paper's
+    for m in ("binary", "cab"):
+        dev = read_metrics(out / "train" / m).dev
+        assert [r["step"] for r in dev] == [5, 10] and dev[-1]["dev_window_auroc"] is not None, m
+    choice = json.loads((out / "select" / "choice.json").read_text())
+    assert choice["by"].startswith("step AP") and all("step_ap" in row for row in choice["f1"].values())
+    e1 = json.loads((out / "e1" / "results.json").read_text())
+    assert "always_fire_f1" in e1 and all("oneshot" in r["test"] for r in e1["methods"].values())
+    assert "Always-fire F1 on this bank" in (out / "e1" / "table.md").read_text()
+    assert (out / "dev_curves.png").is_file() and "dev window AUROC" in report
+    # the learn preset's verdict on the smoke study's control scores (its stages are these same commands)
+    controls = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
+    paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
+    verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired)
+    assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] == 0.5
+    for row in verdict["methods"].values():
+        assert isinstance(row["learns"], bool) and set(row["minus_constant"]) == {"f1", "oneshot_f1", "step_ap"}
 
     published = publish(out, tmp_path / "docs" / "testbed.md")   # what docs/results/testbed.md is made with
     text = (tmp_path / "docs" / "testbed.md").read_text()

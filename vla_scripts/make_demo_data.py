@@ -28,18 +28,20 @@ class DemoDataConfig:
     tasks: list[str] = field(default_factory=list)  # task ids; empty = the demo's default four
     workers: int = 1
     noise: float = 0.0                   # expert behaviour-noise level in [0, 1]; 0 = noiseless (as before)
+    split: str = "train"                 # train | dev: which seed range (dev: held-out shards for the dev curves)
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
         require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
+        require(self.split in ("train", "dev"), "split", "one of ['train', 'dev']", self.split)
 
 
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(DemoDataConfig, argv)
     truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
-                                 progress=sys.stderr.isatty(), noise=cfg.noise)
+                                 progress=sys.stderr.isatty(), noise=cfg.noise, purpose=cfg.split)
     summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"]),
                "noise": cfg.noise, "successes": sum(bool(e["success"]) for e in truth["episodes"])}
     print(json.dumps(summary))

@@ -3,6 +3,7 @@
     python vla_scripts/run_study.py --preset smoke --out runs/study_smoke     # <= 3 minutes, CI
     python vla_scripts/run_study.py --preset full  --out runs/study           # <= 90 minutes (make study)
     python vla_scripts/run_study.py --preset ablations --out runs/study      # full + the ablation rows
+    python vla_scripts/run_study.py --preset learn --out runs/learn           # <= 30 min: does it still learn?
 
 Stages (``prismatic_cab.study.pipeline``, a graph run on the box's 2 cores): data (noised-expert VPT
 recordings -> shards), select (frozen vs trained vision sweep, by dev E1), train (the six
@@ -23,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from prismatic_cab.study import pipeline
+from prismatic_cab.study import learn, pipeline
 from prismatic_cab.study import stages as study_stages
 from prismatic_cab.study.presets import E1_READOUTS, METHODS, PRESETS, get_preset, same_study
 from prismatic_cab.study.report import publish, write_report
@@ -61,6 +62,15 @@ def main(argv: list[str]) -> dict:
                              "use another --out")
     config_path.write_text(json.dumps(config, indent=1))
     start = time.perf_counter()
+    if preset.pipeline == "learn":
+        try:
+            verdict = learn.run_learn(out, preset)
+        except pipeline.StageError as err:
+            raise SystemExit(str(err)) from None
+        summary = {"out": str(out), "preset": preset.name, "seconds": round(time.perf_counter() - start, 2),
+                   "learn": verdict, "report": str(out / "learn.json")}
+        print(json.dumps(summary))
+        return summary
     stages = {}
     try:
         stages.update(pipeline.run_all(out, preset))

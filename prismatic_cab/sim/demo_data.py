@@ -15,7 +15,7 @@ from tqdm import tqdm
 from prismatic_cab.sim.env import make_env
 from prismatic_cab.sim.experts import make_expert
 from prismatic_cab.sim.recorder import EpisodeRecorder, record_episode
-from prismatic_cab.sim.seeds import check_seed
+from prismatic_cab.sim.seeds import SEED_RANGES, check_seed
 from prismatic_cab.sim.tasks import TASKS
 from prismatic_cab.util.io import atomic_write_json
 
@@ -49,7 +49,13 @@ def _job(args) -> dict:
 
 
 def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_task: int, seed: int,
-                         workers: int = 1, progress: bool = False, noise: float = 0.0) -> dict:
+                         workers: int = 1, progress: bool = False, noise: float = 0.0, purpose: str = "train") -> dict:
+    """Record ``episodes_per_task`` expert episodes per task; ``purpose`` "dev" draws the seeds from the dev range
+    (held-out shards for the trainer's dev curves: no layout of any training episode) and names them ``-dev-``."""
+    if purpose not in ("train", "dev"):
+        raise ValueError(f"split: expected 'train' or 'dev', got {purpose!r}")
+    offset = SEED_RANGES[purpose][0]
+    tag = "" if purpose == "train" else "-dev"
     if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= float(noise) <= 1.0:
         raise ValueError(f"noise: expected a behaviour-noise level in [0, 1], got {noise!r}")
     tasks = list(tasks or DEFAULT_DEMO_TASKS)
@@ -59,9 +65,10 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     jobs = []
     for task in tasks:
         for k in range(episodes_per_task):
-            episode_seed = check_seed(seed * 100_003 + k * 7 + sum(map(ord, task)), "train")
+            episode_seed = check_seed(offset + seed * 100_003 + k * 7 + sum(map(ord, task)), purpose)
             group, target = task.split(":")
-            jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}-s{seed}-{k:04d}", float(noise)))
+            jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}{tag}-s{seed}-{k:04d}",
+                         float(noise)))
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))

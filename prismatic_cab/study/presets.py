@@ -61,6 +61,12 @@ class StudyPreset:
     e2_single_episodes_per_task: int  # learned-control Single-SR ...
     e2_single_tasks: tuple[str, ...]  # ... over these single tasks; () = all 32
     scripted_noise: float             # the scripted expert's noise under scripted control
+    dev_episodes_per_task: int        # held-out recordings (dev-split seeds) of the trainings' dev curves
+    dev_passes: int                   # dev passes per training (every max_steps // dev_passes steps, and the last)
+    dev_examples: int                 # examples per dev pass
+    train_extra: tuple[str, ...]      # train.py overrides of every training (e.g. the testbed backbone); () = none
+    frame_size: int                   # shard frame size (the backbone's image_size)
+    pipeline: str                     # "study": every stage; "learn": CaB + binary, E1 vs the constant control
     ablations: tuple[tuple[str, tuple[str, ...]], ...] = ()   # (row, extra train.py overrides of cab); () = none
 
     def __post_init__(self) -> None:
@@ -92,6 +98,13 @@ class StudyPreset:
         need(self.select_bank_episodes_per_task >= 1, "select_bank_episodes_per_task", "an integer >= 1")
         need(self.e2_single_episodes_per_task >= 1, "e2_single_episodes_per_task", "an integer >= 1")
         need(0.0 <= self.scripted_noise <= 1.0, "scripted_noise", "a level in [0, 1]")
+        need(self.dev_episodes_per_task >= 1, "dev_episodes_per_task", "an integer >= 1")
+        need(1 <= self.dev_passes <= self.max_steps, "dev_passes", "an integer in [1, max_steps]")
+        need(self.dev_examples >= 1, "dev_examples", "an integer >= 1")
+        need(self.frame_size >= 16, "frame_size", "an integer >= 16 (the backbone's image_size)")
+        need(self.pipeline in ("study", "learn"), "pipeline", "'study' or 'learn'")
+        need(len(self.train_extra) % 2 == 0 and all(a.startswith("--") for a in self.train_extra[::2]),
+             "train_extra", "overrides as '--field', 'value' pairs")
         rows = [row for row, _ in self.ablations]
         need(len(set(rows)) == len(rows) and all(r.isidentifier() and r != "main" for r in rows), "ablations",
              "distinct row names (identifiers other than 'main', the main cab run)")
@@ -123,7 +136,8 @@ PRESETS: dict[str, StudyPreset] = {
         e2_horizon=40, workers=2,
         sweep=(("frozen", ("--model.freeze_vision", "true")), ("trained", ("--model.freeze_vision", "false"))),
         select_bank_episodes_per_task=1, e2_single_episodes_per_task=1, e2_single_tasks=("mine:oak_log",),
-        scripted_noise=0.1,
+        scripted_noise=0.1, dev_episodes_per_task=1, dev_passes=2, dev_examples=16, train_extra=(), frame_size=224,
+        pipeline="study",
         ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
         name="full", tasks=("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log",
@@ -135,7 +149,8 @@ PRESETS: dict[str, StudyPreset] = {
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
-        e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1),
+        e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=4,
+        dev_passes=10, dev_examples=256, train_extra=(), frame_size=224, pipeline="study"),
 }
 
 

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS
+from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
 
 HOLDS, FAILS, OPEN = "holds", "does not hold", "inconclusive"
@@ -124,11 +125,6 @@ def learned(controls: dict) -> dict[str, dict]:
     return rows
 
 
-def _records(path: str | Path) -> list[dict]:
-    path = Path(path)
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
-
-
 def position_split(record: dict) -> tuple[float | None, float | None]:
     """BPT loss at chunk position 0 (read at START) and the mean over positions >= 1 (after a BPT token)."""
     pos = sorted(int(k[len("bpt_loss_pos"):]) for k in record if k.startswith("bpt_loss_pos"))
@@ -141,15 +137,18 @@ def position_split(record: dict) -> tuple[float | None, float | None]:
 def train_stats(metrics: str | Path) -> dict:
     """From a run's metrics.jsonl (robust to resumes): samples/s (median over log intervals), the summed
     step time in seconds (the training loop's own clock, without start-up), and the last record."""
-    rows = _records(metrics)
+    history = read_metrics(metrics)
+    rows = history.train
     if not rows:
-        return {"samples_per_s": None, "train_seconds": None, "last": {}}
+        return {"samples_per_s": None, "train_seconds": None, "last": {}, "last_dev": history.dev[-1] if history.dev
+                else {}}
     rates = sorted(r["samples_per_s"] for r in rows if "samples_per_s" in r)
     seconds, prev = 0.0, 0
     for r in rows:
         seconds += r.get("step_time_s", 0.0) * (r["step"] - prev)
         prev = r["step"]
-    return {"samples_per_s": rates[len(rates) // 2] if rates else None, "train_seconds": seconds, "last": rows[-1]}
+    return {"samples_per_s": rates[len(rates) // 2] if rates else None, "train_seconds": seconds, "last": rows[-1],
+            "last_dev": history.dev[-1] if history.dev else {}}
 
 
 def training_curves(runs: dict[str, dict], path: Path) -> None:
@@ -160,7 +159,7 @@ def training_curves(runs: dict[str, dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for name, run in runs.items():
-        rows = _records(run["metrics"])
+        rows = read_metrics(run["metrics"]).train
         steps = [r["step"] for r in rows]
         axes[0].plot(steps, [r["loss"] for r in rows], label=name)
         head = "loss_bpt" if rows and "loss_bpt" in rows[0] else "loss_completion"
@@ -189,13 +188,17 @@ def _e2_rows(results: dict, cols: tuple[str, ...]) -> list[str]:
 
 
 def selection_section(choice: dict) -> list[str]:
-    L = ["## Setting selection (select stage: the sweep method on two dev-split banks of noised experts)", "",
-         f"Chosen: **{choice['setting']}** (`{' '.join(choice['overrides'])}`), by {choice['by']}.", "",
-         "| setting | held-out dev F1 | calibration-bank F1 | samples/s | training loop s |", "|---|---|---|---|---|"]
+    L = ["## Setting selection (select stage: the sweep method on two dev-split banks)", "",
+         f"Chosen: **{choice['setting']}** (`{' '.join(choice['overrides'])}`), by {choice['by']}.",
+         f"Selection bank 2: always-fire F1 {_pct(choice.get('always_fire_f1'))}, in-window step base rate "
+         f"{_num(choice.get('base_rate'), 3)} (the AP of a constant score).", "",
+         "| setting | step AP | step AUROC | one-shot F1 | F1 | calibration-bank F1 | samples/s | training loop s |",
+         "|---|---|---|---|---|---|---|---|"]
     for name, row in choice["f1"].items():
         t = train_stats(choice["training"][name]["metrics"])
-        L.append(f"| {name} | {_ci(row['f1'], row['ci'])} | {_pct(row.get('dev_f1'))} | "
-                 f"{_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
+        L.append(f"| {name} | {_num(row.get('step_ap'), 3)} | {_num(row.get('step_auroc'), 3)} | "
+                 f"{_ci(row.get('oneshot_f1'), row.get('oneshot_f1_ci'))} | {_ci(row['f1'], row['ci'])} | "
+                 f"{_pct(row.get('dev_f1'))} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
     return L + [""]
 
 
@@ -208,9 +211,10 @@ def training_section(train: dict) -> list[str]:
          "", "BPT loss by chunk position: position 0 is read at START (frames and instruction only); with How-ON, "
          "positions 1-5 also see the teacher-forced BPT token of the step before. Samples/s: median over log "
          "intervals; training loop "
-         "s: the loop's own step times summed (start-up excluded).", "",
+         "s: the loop's own step times summed (start-up excluded). Dev: the held-out pass at the last step "
+         "(curves: [dev_curves.png](dev_curves.png), when the trainings had one).", "",
          "| method | steps | training loop s | samples/s | final loss | completion-head loss | BPT acc "
-         "| BPT loss pos 0 | BPT loss pos 1-5 |", "|---|---|---|---|---|---|---|---|---|"]
+         "| BPT loss pos 0 | BPT loss pos 1-5 | dev loss | dev window AUROC |", "|---" * 11 + "|"]
     for m in METHODS:
         t = train_stats(train[m]["metrics"])
         last = t["last"]
@@ -218,7 +222,8 @@ def training_section(train: dict) -> list[str]:
         L.append(f"| {m} | {last.get('step')} | {_num(t['train_seconds'])} | {_num(t['samples_per_s'])} | "
                  f"{_num(last.get('loss'), 3)} | {_num(last.get('loss_bpt', last.get('loss_completion')), 3)} | "
                  f"{_num(last.get('bpt_accuracy'), 3)} | {_num(p0, 3)} | "
-                 f"{_num(later, 3)} |")
+                 f"{_num(later, 3)} | {_num(t['last_dev'].get('dev_loss'), 3)} | "
+                 f"{_num(t['last_dev'].get('dev_window_auroc'), 3)} |")
     return L + [""]
 
 
@@ -283,6 +288,9 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += ["", *selection_section(stages["select"]["summary"])]
     train = {m: stages["train"]["summary"][m] for m in METHODS}
     training_curves(train, out / "training_curves.png")
+    if any(read_metrics(r["metrics"]).dev for r in train.values()):
+        plot_runs({m: Path(r["metrics"]).parent for m, r in train.items()}, out / "dev_curves.png", "minutes",
+                  "the six methods: training and held-out dev curves")
     L += training_section(train)
     L += ["## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
           "|---|" + "---|" * len(groups)]

@@ -17,16 +17,21 @@ from prismatic_cab.util.io import atomic_write_text
 
 
 def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    rec, shards = out / "data" / "recordings", out / "data" / "shards"
-    c1 = [PY, str(SCRIPTS / "make_demo_data.py"), "--out", str(rec), "--episodes_per_task",
-          str(p.train_episodes_per_task), "--seed", str(p.data_seed), "--tasks", listing(p.tasks),
-          "--workers", str(p.workers), "--noise", str(p.train_noise)]
-    c2 = [PY, str(SCRIPTS / "build_shards.py"), "--input", str(rec), "--output", str(shards),
-          "--workers", str(p.workers), "--overwrite", "true"]
-    data = run_commands("data", out, [("recordings", c1)], 1)["recordings"]
-    built = run_commands("data", out, [("shards", c2)], 1)["shards"]
-    return [c1, c2], {"recordings": data, "shards": {k: built.get(k) for k in
-                                                     ("events", "segments_per_split", "events_per_group")}}
+    """Training recordings and shards, and the held-out dev shards (dev-split seeds) of the trainings' dev curves."""
+    cmds, summary = [], {}
+    for name, split, episodes in (("", "train", p.train_episodes_per_task), ("dev_", "dev", p.dev_episodes_per_task)):
+        rec, shards = out / "data" / f"{name}recordings", out / "data" / f"{name}shards"
+        c1 = [PY, str(SCRIPTS / "make_demo_data.py"), "--out", str(rec), "--episodes_per_task", str(episodes),
+              "--seed", str(p.data_seed), "--tasks", listing(p.tasks), "--workers", str(p.workers),
+              "--noise", str(p.train_noise), "--split", split]
+        c2 = [PY, str(SCRIPTS / "build_shards.py"), "--input", str(rec), "--output", str(shards),
+              "--workers", str(p.workers), "--frame_size", str(p.frame_size), "--overwrite", "true"]
+        data = run_commands("data", out, [(f"{name}recordings", c1)], 1)[f"{name}recordings"]
+        built = run_commands("data", out, [(f"{name}shards", c2)], 1)[f"{name}shards"]
+        cmds += [c1, c2]
+        summary[f"{name}recordings"] = data
+        summary[f"{name}shards"] = {k: built.get(k) for k in ("events", "segments_per_split", "events_per_group")}
+    return cmds, summary
 
 
 def chosen_setting(out: Path, p: StudyPreset) -> tuple[str, tuple[str, ...]]:
@@ -54,7 +59,9 @@ def _train_cmd(p: StudyPreset, method: str, run_dir: Path, data_root: Path, over
             "--run_dir", str(run_dir), "--max_steps", str(p.max_steps), "--global_batch_size",
             str(p.global_batch_size), "--per_device_batch_size", str(p.per_device_batch_size),
             "--save_interval", str(p.save_interval), "--log_interval", str(max(1, p.max_steps // 30)),
-            "--data.num_workers", str(p.loader_workers), *overrides, *resume]
+            "--data.num_workers", str(p.loader_workers), "--dev_shards", str(data_root.parent / "dev_shards"),
+            "--dev_interval", str(max(1, p.max_steps // p.dev_passes)), "--dev_examples", str(p.dev_examples),
+            *p.train_extra, *overrides, *resume]
 
 
 def train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, Path, tuple[str, ...]]]) -> dict:
@@ -78,10 +85,12 @@ def train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, 
 
 
 def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    """Sweep ``p.sweep`` on the sweep method, pick the best by held-out dev E1 F1 (the test banks are unseen).
+    """Sweep ``p.sweep`` on the sweep method; pick the best by dev step AP (threshold-free) on held-out banks.
 
-    Two selection banks of noised experts come from the dev split with their own base seeds (1 and 2;
-    the study's dev bank is seed 0): the rule is calibrated on bank 1 and F1 measured on bank 2.
+    Two selection banks come from the dev split with their own base seeds (1 and 2; the study's dev bank is
+    seed 0), drawn from the same kind of behaviour mixture as the E1 banks: the noised experts and the sweep's
+    own policies (the six methods are not trained yet). Settings are ranked by the step AP of the full readout
+    on bank 2 (no rule needed); one-shot F1 and F1 of a rule calibrated on bank 1 are reported beside it.
     """
     sel = out / "select"
     trained = train_all("select", out, p, [(name, SWEEP_METHOD, sel / "train" / name, args)
@@ -91,9 +100,10 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
                        str(sel / "train" / name / "checkpoints" / "latest"), "--out", str(sel / "exports" / name)])
                for name in names if not (sel / "exports" / name / "model.safetensors").exists()]
     run_commands("select", out, exports, p.parallel)
+    pool = [*p.bank_experts, *(f"export:{sel / 'exports' / n}" for n in names)]
     banks = [(f"bank_{k}", [PY, str(SCRIPTS / "build_bank.py"), "--out", str(sel / f"bank_{k}"), "--split", "dev",
                             "--episodes_per_task", str(p.select_bank_episodes_per_task), "--tasks", listing(p.tasks),
-                            "--behaviour", listing(p.bank_experts), "--workers", str(max(1, p.workers // 2)),
+                            "--behaviour", listing(pool), "--workers", str(max(1, p.workers // 2)),
                             "--seed", str(k), "--horizon", str(p.bank_horizon)]) for k in (1, 2)]
     run_commands("select", out, banks, 2)   # the two banks side by side, one worker each
     e1 = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(sel / "bank_1"),
@@ -101,13 +111,21 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
           "--names", listing(names), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),
           "--out", str(sel / "e1"), "--recalibrate", "true", *THREADS]
     run_commands("select", out, [("e1", e1)], 1)
-    rows = json.loads((sel / "e1" / "results.json").read_text())["methods"]
-    f1 = {n: {"f1": rows[f"{n}/full"]["test"]["f1"], "ci": rows[f"{n}/full"].get("ci", {}).get("f1"),
-              "dev_f1": rows[f"{n}/full"].get("dev", {}).get("f1")} for n in names}
-    best = max(names, key=lambda n: (f1[n]["f1"] if f1[n]["f1"] is not None else -1.0, -names.index(n)))
+    results = json.loads((sel / "e1" / "results.json").read_text())
+    rows = results["methods"]
+    scores = {}
+    for n in names:
+        row = rows[f"{n}/full"]
+        scores[n] = {"step_ap": row["test"]["step_ap"], "step_ap_ci": row["ci"].get("step_ap"),
+                     "step_auroc": row["test"]["step_auroc"], "oneshot_f1": row["test"]["oneshot"]["f1"],
+                     "oneshot_f1_ci": row["ci"].get("oneshot_f1"), "f1": row["test"]["f1"], "ci": row["ci"].get("f1"),
+                     "dev_f1": row.get("dev", {}).get("f1")}
+    best = max(names, key=lambda n: (scores[n]["step_ap"] if scores[n]["step_ap"] is not None else -1.0,
+                                     -names.index(n)))
     choice = {"setting": best, "overrides": list(dict(p.sweep)[best]), "method": SWEEP_METHOD,
-              "by": "E1 F1 of the full readout on selection bank 2 (dev split), rule calibrated on bank 1",
-              "f1": f1, "training": trained["runs"]}
+              "by": "step AP of the full readout on selection bank 2 (dev split; experts + the sweep's policies)",
+              "always_fire_f1": results["always_fire_f1"], "base_rate": rows[f"{best}/full"]["test"]["step_base_rate"],
+              "f1": scores, "training": trained["runs"]}
     atomic_write_text(sel / "choice.json", json.dumps(choice, indent=1))
     return [*trained["commands"], *(c for _, c in exports), *(c for _, c in banks), e1], choice
 

@@ -1,0 +1,119 @@
+"""``run_study.py --preset learn``: the quick answer to "does this stack still learn?" (issue 18), <= 30 minutes.
+
+Why a preset of its own: the full study takes hours; a change to labels, crops, the model or the trainer
+must be checkable in one sitting. It trains CaB and the binary baseline on the study's data and backbone
+(with held-out dev curves), builds a dev and a test bank from the same kind of behaviour mixture as the
+study (noised experts and the two trained policies), and evaluates E1 of both and of the constant-score
+control (fire at every step). The last line says, per method, the dev window AUROC of its last dev pass,
+the test step AUROC / AP, F1 and one-shot F1, each beside the constant control's and the bank's
+always-fire F1, and whether the paired F1 / one-shot F1 differences against the constant control have CIs
+above 0 ("learns") or not.
+
+The stages are the study's own bodies where they fit (data, training commands, bank and E1 commands),
+over the two methods only; the folder layout is the study's, so its report tools read it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from prismatic_cab.study.presets import StudyPreset
+from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands, run_stage
+from prismatic_cab.study.stages import stage_data, train_all, write_control_scores
+from prismatic_cab.training.curves import read_metrics
+
+LEARN_METHODS = ("binary", "cab")
+LEARN_ROWS = {"binary": "binary", "cab": "cab/full"}
+
+
+def stage_learn_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    trained = train_all("train", out, p, [(m, m, out / "train" / m, ()) for m in LEARN_METHODS])
+    return trained["commands"], trained["runs"]
+
+
+def stage_learn_exports(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    cmds = [(m, [PY, str(SCRIPTS / "export.py"), "--checkpoint", str(out / "train" / m / "checkpoints" / "latest"),
+                 "--out", str(out / "exports" / m)]) for m in LEARN_METHODS]
+    run_commands("exports", out, cmds, p.parallel)
+    return [c for _, c in cmds], {m: str(out / "exports" / m) for m in LEARN_METHODS}
+
+
+def stage_learn_banks(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    pool = [*p.bank_experts, *(f"export:{out / 'exports' / m}" for m in LEARN_METHODS)]
+    cmds = [(split, [PY, str(SCRIPTS / "build_bank.py"), "--out", str(out / "banks" / split), "--split", split,
+                     "--episodes_per_task", str(p.bank_episodes_per_task), "--tasks", listing(p.tasks),
+                     "--behaviour", listing(pool), "--workers", "1", "--seed", "0",
+                     "--horizon", str(p.bank_horizon)]) for split in ("dev", "test")]
+    res = run_commands("banks", out, cmds, 2)
+    return [c for _, c in cmds], {split: {"episodes": r.get("episodes")} for split, r in res.items()}
+
+
+def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    """E1 of both methods (full readout), then the same score files with the constant control beside them."""
+    e1 = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(out / "banks" / "dev"),
+          "--test_bank", str(out / "banks" / "test"), "--exports", listing(str(out / "exports" / m) for m in
+                                                                            LEARN_METHODS),
+          "--names", listing(LEARN_METHODS), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),
+          "--out", str(out / "e1"), "--recalibrate", "true", *THREADS]
+    run_commands("e1", out, [("e1", e1)], 1)
+    ctrl = out / "e1_controls"
+    for split in ("dev", "test"):
+        write_control_scores(out / "e1" / f"scores_{split}.jsonl", ctrl / f"scores_{split}.jsonl",
+                             seed=1 if split == "dev" else 2)
+    controls = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_scores", str(ctrl / "scores_dev.jsonl"),
+                "--test_scores", str(ctrl / "scores_test.jsonl"), "--bootstrap", str(p.bootstrap),
+                "--out", str(ctrl / "eval"), "--recalibrate", "true", *THREADS]
+    run_commands("e1", out, [("controls", controls)], 1)
+    return [e1, controls], {"results": str(ctrl / "eval" / "results.json")}
+
+
+def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict:
+    """Paired bootstrap of ``method_row`` minus the constant control on the test bank (frozen dev rules)."""
+    from prismatic_cab.eval.e1 import evaluate_e1
+    from prismatic_cab.eval.scores_io import read_scores
+
+    test = [r for r in read_scores(ctrl / "scores_test.jsonl") if r.method in (method_row, "control/constant")]
+    res = evaluate_e1(test, ctrl / "eval" / "calibration.json", bootstrap=bootstrap, seed=0,
+                      reference_method=method_row)
+    return res["paired"][f"{method_row} - control/constant"]
+
+
+def learn_verdict(results: dict, last_dev: dict[str, dict], paired: dict[str, dict]) -> dict:
+    """Per method: dev window AUROC, test metrics beside the constant control's, and whether it beats the control
+    (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5)."""
+    rows = results["methods"]
+    const = rows["control/constant"]["test"]
+    out = {"always_fire_f1": results["always_fire_f1"], "n_episodes": results["n_episodes"],
+           "n_events": results["n_events"],
+           "constant": {"f1": const["f1"], "oneshot_f1": const["oneshot"]["f1"], "step_auroc": const["step_auroc"],
+                        "step_ap": const["step_ap"]}, "methods": {}}
+    for method, row_name in LEARN_ROWS.items():
+        test = rows[row_name]["test"]
+        above = {k: paired[method][k]["ci"][0] is not None and paired[method][k]["ci"][0] > 0
+                 for k in ("f1", "oneshot_f1")}
+        out["methods"][method] = {
+            "dev_window_auroc": last_dev[method].get("dev_window_auroc"), "dev_loss": last_dev[method].get("dev_loss"),
+            "step_auroc": test["step_auroc"], "step_ap": test["step_ap"], "f1": test["f1"],
+            "oneshot_f1": test["oneshot"]["f1"], "premature": test["oneshot"]["premature"],
+            "minus_constant": {k: paired[method][k] for k in ("f1", "oneshot_f1", "step_ap")},
+            "learns": (above["f1"] or above["oneshot_f1"]) and (test["step_auroc"] or 0.0) > 0.5}
+    return out
+
+
+def run_learn(out: Path, p: StudyPreset) -> dict:
+    """Every stage in order (each resumable by its marker), then the verdict (also ``out/learn.json``)."""
+    records = {}
+    for name, body in (("data", stage_data), ("train", stage_learn_train), ("exports", stage_learn_exports),
+                       ("banks", stage_learn_banks), ("e1", stage_learn_e1)):
+        records[name] = run_stage(out, name, lambda body=body: body(out, p))
+    results = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
+    last_dev = {}
+    for m in LEARN_METHODS:
+        dev = read_metrics(out / "train" / m).dev
+        last_dev[m] = dev[-1] if dev else {}
+    paired = {m: paired_against_constant(out / "e1_controls", row, p.bootstrap) for m, row in LEARN_ROWS.items()}
+    verdict = learn_verdict(results, last_dev, paired)
+    verdict["stage_seconds"] = {k: r["seconds"] for k, r in records.items()}
+    (out / "learn.json").write_text(json.dumps(verdict, indent=1))
+    return verdict

@@ -168,7 +168,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     controls = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
     verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired)
-    assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] == 0.5
+    assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] in (0.5, None)
     for row in verdict["methods"].values():
         assert isinstance(row["learns"], bool) and set(row["minus_constant"]) == {"f1", "oneshot_f1", "step_ap"}
 

@@ -52,3 +52,34 @@ def test_they_build(stem):
     cfg = _load(stem)
     policy = get_policy(cfg.model, device="meta")
     assert policy.suffix_embed.conditions_on_bpt == cfg.model.completion.conditions_actions
+
+
+def test_the_testbed_backbone_builds_and_one_training_step_lowers_the_loss_on_its_batch():
+    """issue 18's registered ``paligemma-testbed``: 112 px in 14 px patches (64 tokens per frame), a vision tower
+    that trains when ``freeze_vision`` is false, the byte tokenizer; one optimizer step on one batch lowers it."""
+    import torch
+
+    from prismatic_cab.conf import ModelConfig, PaliGemmaTestbedConfig
+    from prismatic_cab.data.synthetic import synthetic_batch
+    from prismatic_cab.models import get_text_tokenizer
+    from prismatic_cab.models.accounting import image_tokens_per_frame
+
+    cfg = ModelConfig(backbone=PaliGemmaTestbedConfig(), freeze_vision=False)
+    assert cfg.backbone.backbone_id == "paligemma-testbed"
+    torch.manual_seed(0)
+    policy = get_policy(cfg)
+    assert image_tokens_per_frame(policy) == (112 // 14) ** 2 == 64
+    assert any(p.requires_grad for p in policy.module_groups()["vision_tower"].parameters())
+    batch = synthetic_batch(cfg, get_text_tokenizer(cfg), batch_size=2)
+    assert tuple(batch.frames.shape[2:4]) == (112, 112)
+    params = [p for p in policy.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(params, lr=1e-3)
+    losses = []
+    for _ in range(2):
+        parts = policy.loss(policy(batch), batch)
+        loss = parts.total_sum() / parts.total_count()
+        losses.append(float(loss))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert losses[1] < losses[0]

@@ -93,3 +93,25 @@ class PaliGemmaTinyConfig(BackboneConfig):
                 f"a divisor of vision_hidden_size={self.vision_hidden_size}", self.vision_num_heads)
         require(self.text_num_heads % self.text_num_kv_heads == 0, "model.backbone.text_num_kv_heads",
                 f"a divisor of text_num_heads={self.text_num_heads}", self.text_num_kv_heads)
+
+
+@BackboneConfig.register_subclass("paligemma-testbed")
+@dataclass
+class PaliGemmaTestbedConfig(PaliGemmaTinyConfig):
+    """The testbed model sized to learn from pixels on a 2-core CPU (issue 18's sweep chose these sizes; see the
+    README "A testbed backbone that learns"): 112 px frames in 14 px patches (64 tokens per frame), a 4-layer
+    96-wide vision tower that trains (configs set ``freeze_vision: false``: a random frozen tower is only a random
+    projection), a 2-layer 128-wide decoder. Same builder and byte tokenizer as ``paligemma-tiny``."""
+
+    image_size: int = 112
+    patch_size: int = 14
+    vision_hidden_size: int = 96
+    vision_num_layers: int = 4
+    vision_num_heads: int = 4
+    vision_intermediate_size: int = 192
+    text_hidden_size: int = 128
+    text_num_layers: int = 2
+    text_num_heads: int = 4
+    text_num_kv_heads: int = 1
+    text_head_dim: int = 32
+    text_intermediate_size: int = 256

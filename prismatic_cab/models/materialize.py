@@ -17,6 +17,7 @@ from prismatic_cab.models.text import TextTokenizer
 BACKBONE_BUILDERS: dict[str, Callable[[BackboneConfig, torch.device | str | None], torch.nn.Module]] = {
     "paligemma-3b-pt-224": build_paligemma,
     "paligemma-tiny": build_paligemma,
+    "paligemma-testbed": build_paligemma,
 }
 
 

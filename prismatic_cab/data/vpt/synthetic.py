@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
+from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.data.vpt.keys import FRAME_SIZE
 from prismatic_cab.data.vpt.writer import ActionLogger, RecordingWriter
 
@@ -31,6 +32,10 @@ class SyntheticSpec:
     extra_frame: bool = False
     null_every: int = 5                                              # every k-th line is a null action
     seed: int = 0
+    # a boundary probe: frames show the BPT class id (window ``probe_window``) of t - ``probe_t_star`` and nothing
+    # finer (``boundary_probe_frame``); None = the procedural scene above
+    probe_t_star: int | None = None
+    probe_window: int = 20
 
 
 def _frame(yaw: float, pitch: float, gui: bool, t: int) -> np.ndarray:
@@ -44,6 +49,32 @@ def _frame(yaw: float, pitch: float, gui: bool, t: int) -> np.ndarray:
     img[h - 24:, :, :] = (t * 3) % 256  # a HUD strip that changes every frame
     if gui:
         img[60:300, 160:480] = (198, 198, 198)
+    return img
+
+
+#: one colour per bit of the probe's class id (stripe k of the frame is lit in colour k iff bit k is set)
+PROBE_BIT_COLOURS = ((230, 40, 40), (40, 230, 40), (40, 40, 230), (230, 230, 40), (40, 230, 230), (230, 40, 230))
+
+
+def boundary_probe_frame(t: int, t_star: int, window: int) -> np.ndarray:
+    """A frame that shows the BPT class id y of d = t - t* exactly and nothing finer: its bits as lit stripes.
+
+    Why nothing finer: a pipeline that shifts labels against frames by one step (a crop, a t*, a readout
+    index off by one) then gives frames whose class no longer determines the label (a Before/After bin is
+    two steps wide, Hit three), so held-out BPT accuracy by class cannot reach 1 -- an exact d drawn in the
+    frame would let a model learn any consistent shift. Why bits in colours of their own: the mean of the
+    patch embeddings is linear in the bits, so even a small random-init model reads the class in few steps."""
+    vocab = BPTVocab(window)
+    y = int(vocab.labels(np.array(t - t_star)))
+    bits = max(1, int(vocab.size - 1).bit_length())
+    if bits > len(PROBE_BIT_COLOURS):
+        raise ValueError(f"probe_window {window}: {vocab.size} classes need more than {len(PROBE_BIT_COLOURS)} bits")
+    w, h = FRAME_SIZE
+    img = np.zeros((h, w, 3), dtype=np.uint8)
+    edges = np.linspace(0, w, bits + 1).astype(int)
+    for k in range(bits):
+        if (y >> k) & 1:
+            img[:, edges[k]:edges[k + 1]] = PROBE_BIT_COLOURS[k]
     return img
 
 
@@ -71,7 +102,8 @@ def write_synthetic_recording(out_dir: str | Path, spec: SyntheticSpec) -> tuple
         if spec.scroll_hotbar_at == t:
             fields["hotbar"] = logger.hotbar = (logger.hotbar + 1) % 9
             fields["mouse"]["dwheel"] = -1.0
-        frame = _frame(yaw, pitch, gui, t)
+        frame = _frame(yaw, pitch, gui, t) if spec.probe_t_star is None else \
+            boundary_probe_frame(t, spec.probe_t_star, spec.probe_window)
         writer.add_frame(frame)
         for key, lines in spec.increments.items():
             counters[key] += lines.count(t)

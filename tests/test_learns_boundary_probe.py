@@ -74,4 +74,4 @@ def test_a_model_trained_through_the_pipeline_reads_a_visible_boundary(tmp_path,
     """Broken on purpose once (issue 18's notes): with ``event_shift=1`` the same training ends at before / after
     accuracy 0.49 / 0.45 at step 600 (0.81 / 0.94 unshifted) and this test fails."""
     dev = train_on_probe(tmp_path, event_shift=0)
-    assert reads_the_boundary(dev), dev
+    assert reads_the_boundary(dev), {k: v for k, v in dev.items() if "pos0_" in k or "auroc" in k}

@@ -138,7 +138,7 @@ def test_oneshot_calibration_beats_always_fire_and_is_recorded_and_enforced(tmp_
     assert one["test"]["oneshot"]["f1"] == 1.0 and one["test"]["f1"] == 1.0
     assert paper["test"]["oneshot"]["f1"] <= one["test"]["oneshot"]["f1"]
     saved = json.loads((tmp_path / "os" / "calibration.json").read_text())
-    assert saved["criterion"] == "oneshot_f1" and saved["version"] == 2
+    assert saved["criterion"] == "oneshot_f1" and saved["version"] == 3
     dev_metrics = saved["methods"]["det"]["dev"]
     assert {"oneshot", "step_auroc", "step_ap"} <= set(dev_metrics) and len(dev_metrics["ci"]["step_ap"]) == 2
     assert json.loads((tmp_path / "f1" / "calibration.json").read_text())["criterion"] == "f1"

@@ -35,6 +35,19 @@ Choices where the issue is silent (written down here):
   episodes are aligned by id. Dev and test must not share an episode id.
 - ``run_e1`` refuses to overwrite an existing ``out_dir/calibration.json`` (a frozen rule)
   unless ``recalibrate=True``.
+
+Nothing is written before every check passed (issue 20, case 3). Why: a refused rerun rewrote the
+folder's score files before refusing, and a test-side error left a ``calibration.json`` behind
+that refused the corrected rerun. So ``calibrate_and_evaluate`` checks (``check_e1_inputs``: a
+non-empty dev and test set, every test method scored on dev, no shared episode id), calibrates and
+evaluates in memory, and only ``write_e1`` writes -- each file atomically, ``calibration.json``
+last, so a failure before it never leaves a frozen rule behind. ``evaluate_e1`` checks the frozen
+file first (criterion, a rule for every test method, no test episode among its dev episodes:
+``CalibrationFile.check_test_episodes``; with exports, their weights). ``calibration.json``
+records its provenance (``calibration`` module docstring): the dev source given as
+``dev_source`` (default: the dev score file's path; null for records in memory), the dev episode
+ids, each method's dev stream sha256 and, from ``method_info`` of exports, the export and its
+weights sha256.
 """
 
 from __future__ import annotations
@@ -56,8 +69,12 @@ from prismatic_cab.eval.calibration import (
     DEFAULT_L_GRID,
     CalibrationEntry,
     CalibrationFile,
+    DevProvenance,
+    MethodProvenance,
+    MissingRuleError,
     calibrate,
     check_criterion,
+    validate_L_grid,
 )
 from prismatic_cab.eval.metrics import (
     DELTA,
@@ -69,7 +86,7 @@ from prismatic_cab.eval.metrics import (
     oneshot_indicators,
     oneshot_summary,
 )
-from prismatic_cab.eval.scores_io import ScoreRecord, group_by_method, read_scores
+from prismatic_cab.eval.scores_io import ScoreRecord, group_by_method, read_scores, stream_sha256
 from prismatic_cab.eval.step_ranking import PooledSteps
 from prismatic_cab.eval.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
@@ -97,8 +114,19 @@ def _info(method: str, method_info: Mapping[str, Mapping] | None) -> dict:
     return info
 
 
-def _records(x: Sequence[ScoreRecord] | str | Path) -> list[ScoreRecord]:
-    return read_scores(x) if isinstance(x, (str, Path)) else list(x)
+def _records(x: Sequence[ScoreRecord] | str | Path, split: str) -> tuple[list[ScoreRecord], str]:
+    """The records and the name refusals give them: the score file, or "the <split> records" (in memory)."""
+    if isinstance(x, (str, Path)):
+        return read_scores(x), str(x)
+    return list(x), f"the {split} score records"
+
+
+def _export_identity(method: str, info: Mapping) -> tuple[str | None, str | None]:
+    """(export folder, weights sha256) of a method scored from an export (``e1_exports``), (None, None) otherwise."""
+    if ("export" in info) != ("weights_sha256" in info):
+        raise ValueError(f"method_info[{method!r}]: 'export' and 'weights_sha256' are given together (a method "
+                         f"scored from an export) or not at all")
+    return (str(info["export"]), info["weights_sha256"]) if "export" in info else (None, None)
 
 
 def dev_detection_metrics(records: Sequence[ScoreRecord], rule: SwitchRule, delta: int = DELTA, *,
@@ -124,17 +152,44 @@ def _finite_or_none(x: float) -> float | None:
 def calibrate_methods(dev_records: Sequence[ScoreRecord], *, L_grid: Sequence[int] = DEFAULT_L_GRID,
                       delta: int = DELTA, method_info: Mapping[str, Mapping] | None = None,
                       H: int = 0, criterion: str = "f1", bootstrap: int = DEFAULT_REPLICATES,
-                      seed: int = 0) -> CalibrationFile:
-    """One frozen rule per method from its dev score streams, chosen by ``criterion`` ("f1": the paper's)."""
-    out = CalibrationFile(delta=delta, criterion=check_criterion(criterion))
+                      seed: int = 0, dev_source: str | None = None) -> CalibrationFile:
+    """One frozen rule per method from its dev score streams, chosen by ``criterion`` ("f1": the paper's),
+    with the file's provenance (``dev_source``: the dev bank or score file; None for records in memory)."""
+    if not dev_records:
+        raise ValueError(f"{dev_source or 'the dev score records'}: no dev score records; E1 calibrates every "
+                         f"method's rule on its dev scores")
+    grid = validate_L_grid(L_grid, delta)
+    out = CalibrationFile(delta=delta, criterion=check_criterion(criterion), L_grid=grid,
+                          provenance=DevProvenance(dev_source, tuple(sorted({r.episode for r in dev_records}))))
     for method, recs in group_by_method(dev_records).items():
         info = _info(method, method_info)
-        cal = calibrate([r.scores for r in recs], [r.t_star for r in recs], info["kernel"], L_grid=L_grid,
+        export, weights = _export_identity(method, info)
+        cal = calibrate([r.scores for r in recs], [r.t_star for r in recs], info["kernel"], L_grid=grid,
                         delta=delta, H=H, criterion=criterion)
         dev = {**cal.dev, **dev_detection_metrics(recs, cal.rule, delta, bootstrap=bootstrap, seed=seed)}
+        provenance = MethodProvenance(stream_sha256(recs), export, weights)
         out.add(CalibrationEntry(method, cal.rule, info["head"], info.get("K"), info.get("readout"), dev,
-                                 cal.grid, info.get("learnable")))
+                                 cal.grid, info.get("learnable"), provenance))
     return out
+
+
+def check_e1_inputs(dev: Sequence[ScoreRecord], dev_name: str, test: Sequence[ScoreRecord], test_name: str) -> None:
+    """Refuse, before anything is calibrated or written: an empty side, a test method without dev scores, a
+    shared episode."""
+    for records, name, split in ((dev, dev_name, "dev"), (test, test_name, "test")):
+        if not records:
+            raise ValueError(f"{name}: no {split} score records (an empty file); E1 needs every method's scores "
+                             f"on the dev bank (to calibrate) and on the test bank")
+    dev_methods = group_by_method(dev)
+    missing = [m for m in group_by_method(test) if m not in dev_methods]
+    if missing:
+        raise ValueError(f"{test_name}: method {missing[0]!r} has no dev scores in {dev_name} (dev has "
+                         f"{sorted(dev_methods)}); its rule is calibrated on dev only: score it on the dev bank too, "
+                         f"or leave it out of the test scores")
+    shared = sorted({r.episode for r in dev} & {r.episode for r in test})
+    if shared:
+        raise ValueError(f"{dev_name} and {test_name}: dev and test share episode ids {shared[:5]} ({len(shared)} "
+                         f"in all); calibration must not see test episodes")
 
 
 def _aligned(by_method: Mapping[str, list[ScoreRecord]]) -> tuple[list[str], list[str], list[int | None]]:
@@ -165,19 +220,30 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
                 calibrate_by: str | None = None) -> dict:
     """Evaluate frozen rules on test score streams (no recalibration possible); writes results if ``out_dir``.
 
-    ``calibrate_by`` (if given) must be the criterion the frozen file was chosen by."""
+    ``calibrate_by`` (if given) must be the criterion the frozen file was chosen by. Every check
+    (criterion, a rule per test method, no test episode among the file's dev episodes, head / K /
+    readout and -- for methods of exports -- weights) runs before anything is computed or written."""
     cal = calibration if isinstance(calibration, CalibrationFile) else CalibrationFile.load(calibration)
     if calibrate_by is not None:
         cal.check_criterion(calibrate_by)
-    by_method = group_by_method(_records(test_records))
+    test_recs, test_name = _records(test_records, "test")
+    by_method = group_by_method(test_recs)
     if not by_method:
-        raise ValueError("no test score records to evaluate")
+        raise ValueError(f"{test_name}: no test score records to evaluate")
     methods = list(by_method)
+    uncalibrated = [m for m in methods if m not in cal.entries]
+    if uncalibrated:
+        raise MissingRuleError(f"{cal.where()}: field 'methods' has no rule for method {uncalibrated[0]!r}, which "
+                               f"{test_name} scores (calibrated: {sorted(cal.entries)}); calibrate it on dev, or "
+                               f"leave it out of the test scores")
+    cal.check_test_episodes({r.episode for r in test_recs}, test_name)
     rules: dict[str, SwitchRule] = {}
     for m in methods:
         if method_info is not None and m in method_info:
             info = _info(m, method_info)
-            rules[m] = cal.rule_for(m, info["head"], info.get("K"), info.get("readout"))
+            export, weights = _export_identity(m, info)
+            rules[m] = cal.rule_for(m, info["head"], info.get("K"), info.get("readout"),
+                                    weights=(weights, export) if export is not None else None)
         else:
             rules[m] = cal.entry(m).rule
     episodes, tasks, t_stars = _aligned(by_method)
@@ -210,33 +276,63 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
         results["methods"][m] = {"calibration": rules[m].to_json(), "dev": cal.entry(m).dev, "test": test,
                                  "ci": boot["methods"][m]["ci"]}
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        atomic_write_json(out_dir / RESULTS_FILE, results)
-        atomic_write_text(out_dir / TABLE_FILE, e1_table(results))
+        write_e1(out_dir, results)
     return results
+
+
+def write_e1(out_dir: str | Path, results: Mapping, calibration: CalibrationFile | None = None) -> None:
+    """``results.json``, ``table.md`` and (a run that calibrated) ``calibration.json``, last: each atomically,
+    and the frozen rule only once everything before it is written."""
+    out_dir = Path(out_dir)
+    atomic_write_json(out_dir / RESULTS_FILE, results)
+    atomic_write_text(out_dir / TABLE_FILE, e1_table(results))
+    if calibration is not None:
+        calibration.save(out_dir / CALIBRATION_FILE)
+
+
+def check_calibration_free(out_dir: str | Path, recalibrate: bool) -> None:
+    """Refuse to replace ``out_dir/calibration.json`` (a frozen rule) unless ``recalibrate``."""
+    cal_path = Path(out_dir) / CALIBRATION_FILE
+    if cal_path.exists() and not recalibrate:
+        raise FileExistsError(f"{cal_path} already holds a frozen calibration; evaluate test scores with "
+                              f"evaluate_e1(..., calibration={str(cal_path)!r}) or pass recalibrate=True")
+
+
+def calibrate_and_evaluate(dev_records: Sequence[ScoreRecord] | str | Path,
+                           test_records: Sequence[ScoreRecord] | str | Path, out_dir: str | Path, *,
+                           bootstrap: int = DEFAULT_REPLICATES, seed: int = 0, L_grid: Sequence[int] = DEFAULT_L_GRID,
+                           delta: int = DELTA, reference_method: str | None = None,
+                           method_info: Mapping[str, Mapping] | None = None, calibrate_by: str = "f1",
+                           dev_source: str | None = None) -> tuple[CalibrationFile, dict]:
+    """``run_e1`` without writing: the checks, the calibration (to be saved as ``out_dir/calibration.json``)
+    and the test results. ``dev_source`` defaults to the dev score file's path (None for records in memory)."""
+    dev, dev_name = _records(dev_records, "dev")
+    test, test_name = _records(test_records, "test")
+    check_e1_inputs(dev, dev_name, test, test_name)
+    if dev_source is None and isinstance(dev_records, (str, Path)):
+        dev_source = str(dev_records)
+    cal = calibrate_methods(dev, L_grid=L_grid, delta=delta, method_info=method_info, criterion=calibrate_by,
+                            bootstrap=bootstrap, seed=seed, dev_source=dev_source)
+    cal.path = Path(out_dir) / CALIBRATION_FILE   # where it will be written (results.json names it)
+    results = evaluate_e1(test, cal, None, bootstrap=bootstrap, seed=seed, reference_method=reference_method,
+                          method_info=method_info)
+    return cal, results
 
 
 def run_e1(dev_records: Sequence[ScoreRecord] | str | Path, test_records: Sequence[ScoreRecord] | str | Path,
            out_dir: str | Path, *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0,
            L_grid: Sequence[int] = DEFAULT_L_GRID, delta: int = DELTA, reference_method: str | None = None,
            method_info: Mapping[str, Mapping] | None = None, recalibrate: bool = False,
-           calibrate_by: str = "f1") -> dict:
-    """Calibrate on dev, freeze to ``out_dir/calibration.json``, evaluate on test (results.json, table.md)."""
-    out_dir = Path(out_dir)
-    cal_path = out_dir / CALIBRATION_FILE
-    if cal_path.exists() and not recalibrate:
-        raise FileExistsError(f"{cal_path} already holds a frozen calibration; evaluate test scores with "
-                              f"evaluate_e1(..., calibration={str(cal_path)!r}) or pass recalibrate=True")
-    dev, test = _records(dev_records), _records(test_records)
-    shared = sorted({r.episode for r in dev} & {r.episode for r in test})
-    if shared:
-        raise ValueError(f"dev and test share episode ids {shared[:5]} ({len(shared)} in all); "
-                         f"calibration must not see test episodes")
-    cal = calibrate_methods(dev, L_grid=L_grid, delta=delta, method_info=method_info, criterion=calibrate_by,
-                            bootstrap=bootstrap, seed=seed)
-    cal.save(cal_path)
-    return evaluate_e1(test, cal, out_dir, bootstrap=bootstrap, seed=seed, reference_method=reference_method,
-                       method_info=method_info)
+           calibrate_by: str = "f1", dev_source: str | None = None) -> dict:
+    """Calibrate on dev, freeze to ``out_dir/calibration.json``, evaluate on test (results.json, table.md).
+
+    Nothing is written unless every check passed and the test evaluation succeeded."""
+    check_calibration_free(out_dir, recalibrate)
+    cal, results = calibrate_and_evaluate(dev_records, test_records, out_dir, bootstrap=bootstrap, seed=seed,
+                                          L_grid=L_grid, delta=delta, reference_method=reference_method,
+                                          method_info=method_info, calibrate_by=calibrate_by, dev_source=dev_source)
+    write_e1(out_dir, results, cal)
+    return results
 
 
 def _bold_if(text: str, best: bool) -> str:

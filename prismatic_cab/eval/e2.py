@@ -322,8 +322,9 @@ def _run_held(exports, identities, out, path, ref_path, finished, references, ru
                              f"{ident.weights_sha256[:12]}... then {policy.weights_sha256[:12]}...)")
         method = policy.method_names((readout,))[0]
         try:
-            rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None) \
-                if calib is not None and "cd" in switching else None
+            rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None,
+                                  weights=(policy.weights_sha256, export)) \
+                if calib is not None and "cd" in switching else None   # weights: a rule of other weights is refused
         except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
             raise ValueError(err.args[0]) from None
         learnable = None

@@ -1,7 +1,9 @@
 """What ``vla_scripts/evaluate.py`` runs: the three modes wired from their modules, with files written safely.
 
 - ``e1``: score files (any detector) or banks + exports -> ``calibration.json`` (dev only; or a
-  frozen one given with ``--calibration``), ``results.json``, ``table.md``, ``scores_*.jsonl``.
+  frozen one given with ``--calibration``), ``results.json``, ``table.md``, ``scores_*.jsonl``; every
+  check runs before the first policy call and the files are written only once E1 succeeded
+  (``calibration.json`` last), so a refused run leaves the folder as it was.
 - ``e2``: exports in closed loop on the testbed, FS and/or CD -> ``episodes.jsonl`` (resumable),
   ``results.json``, ``table.md``, ``videos/``.
 - ``audit``: one export on one bank -> a PNG per episode, ``audit.jsonl``, ``reliability.png`` +
@@ -43,33 +45,47 @@ def run_evaluation(cfg: EvaluateConfig) -> dict:
 
 
 def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
+    """Every check first (frozen file or --recalibrate, criterion, rules, episodes, weights), then scoring and
+    E1 in memory, and only then the folder's files (``calibration.json`` last): a refused run writes nothing."""
     from prismatic_cab.eval.calibration import CalibrationFile
-    from prismatic_cab.eval.e1 import evaluate_e1, run_e1
+    from prismatic_cab.eval.e1 import calibrate_and_evaluate, check_calibration_free, evaluate_e1, write_e1
+    from prismatic_cab.eval.scores_io import write_scores
 
     frozen = CalibrationFile.load(cfg.calibration) if cfg.calibration else None
     if frozen is not None:
-        frozen.check_criterion(cfg.calibrate_by)  # before any scoring: a refused run writes nothing more
-    method_info, speeds = None, {}
+        frozen.check_criterion(cfg.calibrate_by)  # before any scoring: a refused run writes nothing
+    else:
+        try:
+            check_calibration_free(out, cfg.recalibrate)
+        except FileExistsError as err:
+            raise ValueError(f"{err} (or --recalibrate true)") from None
+    method_info, speeds, scored = None, {}, None
     if cfg.exports:
         from prismatic_cab.eval.e1_exports import score_exports
 
-        dev_scores, test_scores, method_info, speeds = score_exports(
-            cfg.exports, cfg.dev_bank or None, cfg.test_bank, out, names=cfg.names or None,
-            readouts=tuple(cfg.readouts), stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
-            batch_size=cfg.batch_size, frozen=frozen, first_position=cfg.first_position, progress=progress)
-        atomic_write_json(out / "speed.json", {"e1_scoring": speeds})
+        scored = score_exports(cfg.exports, cfg.dev_bank or None, cfg.test_bank, names=cfg.names or None,
+                               readouts=tuple(cfg.readouts), stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
+                               batch_size=cfg.batch_size, frozen=frozen, first_position=cfg.first_position,
+                               progress=progress)
+        dev_scores, test_scores, method_info, speeds = scored.dev_records, scored.test_records, scored.methods, \
+            scored.speeds
+        dev_source = cfg.dev_bank or None
     else:
-        dev_scores, test_scores = cfg.dev_scores or None, cfg.test_scores
+        dev_scores, test_scores, dev_source = cfg.dev_scores or None, cfg.test_scores, cfg.dev_scores or None
+    calibration = None
     if frozen is not None:
-        results = evaluate_e1(test_scores, frozen, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
+        results = evaluate_e1(test_scores, frozen, None, bootstrap=cfg.bootstrap, seed=cfg.seed,
                               method_info=method_info, calibrate_by=cfg.calibrate_by)
     else:
-        try:
-            results = run_e1(dev_scores, test_scores, out, bootstrap=cfg.bootstrap, seed=cfg.seed,
-                             L_grid=cfg.L_grid, method_info=method_info, recalibrate=cfg.recalibrate,
-                             calibrate_by=cfg.calibrate_by)
-        except FileExistsError as err:
-            raise ValueError(f"{err} (or --recalibrate true)") from None
+        calibration, results = calibrate_and_evaluate(dev_scores, test_scores, out, bootstrap=cfg.bootstrap,
+                                                      seed=cfg.seed, L_grid=cfg.L_grid, method_info=method_info,
+                                                      calibrate_by=cfg.calibrate_by, dev_source=dev_source)
+    if scored is not None:
+        if scored.dev_records is not None:
+            write_scores(out / "scores_dev.jsonl", scored.dev_records)
+        write_scores(out / "scores_test.jsonl", scored.test_records)
+        atomic_write_json(out / "speed.json", {"e1_scoring": speeds})
+    write_e1(out, results, calibration)
     return {"mode": "e1", "out": str(out), "methods": {m: r["test"]["f1"] for m, r in results["methods"].items()},
             "results": str(out / "results.json"), "table": str(out / "table.md"),
             "calibration": str(cfg.calibration or out / "calibration.json"), "speed": speeds}
@@ -111,11 +127,9 @@ def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
         raise ValueError(f"episodes: {missing} are not in {cfg.bank}/bank.json")
     chosen = [by_name[e] for e in cfg.episodes] or list(bank.episodes[:4])
     method = policy.method_names((cfg.readout,))[0]
-    if cfg.calibration:
-        try:
-            rule = CalibrationFile.load(cfg.calibration).rule_for(method, policy.head, policy.bpt_window, cfg.readout)
-        except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
-            raise ValueError(err.args[0]) from None
+    if cfg.calibration:   # a missing rule, or one of another head, K, readout or weights: one line, before scoring
+        rule = CalibrationFile.load(cfg.calibration).rule_for(method, policy.head, policy.bpt_window, cfg.readout,
+                                                              weights=(policy.weights_sha256, cfg.export))
     else:
         raise ValueError("audit: --calibration is needed (the frozen rule whose theta and L are drawn)")
     vocab = policy.policy.completion_head.vocab

@@ -15,10 +15,15 @@ Choices where the issue is silent (written down here):
   is still parsed, and is reported as bad JSON if it is cut.
 - ``write_scores`` replaces a whole file atomically; ``append_scores`` adds lines with one write
   per call and an fsync, so a killed writer leaves at most one cut last line.
+- ``stream_sha256``: the identity of one method's score stream, recorded in ``calibration.json``
+  (issue 20). It hashes the canonical JSON of the records sorted by episode (sorted keys, no
+  spaces, floats as Python writes them), so it depends on what was scored, not on the file's line
+  order, spacing or the other methods in it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Iterable, Sequence
@@ -128,6 +133,13 @@ def read_scores(path: str | Path) -> list[ScoreRecord]:
             seen[key] = lineno
             records.append(rec)
     return records
+
+
+def stream_sha256(records: Iterable[ScoreRecord]) -> str:
+    """sha256 of the canonical JSON of ``records`` (one method's) sorted by episode (module docstring)."""
+    canonical = [r.to_json() for r in sorted(records, key=lambda r: r.episode)]
+    text = json.dumps(canonical, allow_nan=False, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def group_by_method(records: Sequence[ScoreRecord]) -> dict[str, list[ScoreRecord]]:

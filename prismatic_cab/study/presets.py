@@ -21,6 +21,11 @@ subtasks are all trained (oak_log>crafting_table, oak_log>stick, iron_ore>iron_i
 x 2 episodes at the full 1800 horizon (learned and scripted control), Single-SR over all 32 single tasks
 x 1 episode at 600, bootstrap 2000. The paper uses 50 episodes per task and a pretrained 3B model.
 
+``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
+testbed configs' backbone, 4 tasks x 64 noised-expert episodes, 1000 steps of 16 with dev curves, dev/test banks
+of 6 episodes per task at T_max, E1 against the constant control. Fields it does not use
+(E2, select, scripted) are set but never read.
+
 ``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and scheduled
 sampling p = 0.5 (the main cab run is the K = 20, a = 0 row); it shares ``full``'s folder and stages.
 """
@@ -152,6 +157,21 @@ PRESETS: dict[str, StudyPreset] = {
         e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=4,
         dev_passes=10, dev_examples=256, train_extra=(), frame_size=224, pipeline="study"),
 }
+
+
+#: issue 18's quick check (``study/learn.py``): CaB and binary, one task per group, dev curves, banks of noised experts
+#: + the two policies; sized for <= 30 minutes of the 2-core box (README for the measured time). The backbone is the
+#: sweep's choice at equal minutes (``vla_scripts/sweep_testbed.py``: the tiny model with 4x the data beat the
+#: testbed backbone there), so ``train_extra`` is empty; ``paligemma-testbed`` is
+#: ``("--model.backbone.type", "paligemma-testbed", "--model.freeze_vision", "false")`` with ``frame_size=112``.
+PRESETS["learn"] = StudyPreset(
+    name="learn", tasks=("craft:crafting_table", "combat:cow", "mine:oak_log", "smelt:cooked_beef"),
+    train_episodes_per_task=64, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500, global_batch_size=16,
+    per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6, bank_horizon=0,
+    bank_experts=("expert:0.1", "expert:0.4"), bootstrap=1000, e2_composites=("mine:oak_log+craft:crafting_table",),
+    e2_episodes_per_task=1, e2_horizon=0, workers=2, sweep=(("testbed", ()),), select_bank_episodes_per_task=1,
+    e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6,
+    dev_examples=256, train_extra=(), frame_size=224, pipeline="learn")
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),

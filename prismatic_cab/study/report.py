@@ -300,14 +300,22 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
             f"{rates[g]['events']}/{rates[g]['episodes']} ({_pct(rates[g]['event_rate'])}%)" if g in rates else "-"
             for g in groups) + " |")
     L += ["", "## E1 (Table 1): six methods, test bank, 95% hierarchical-bootstrap CIs (percent)", "",
-          "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | vs controls |",
-          "|---|---|---|---|---|---|"]
+          f"Always-fire F1 on this bank: {_pct(e1.get('always_fire_f1'))} (2E / (2E + N): the paper's F1 floor). "
+          "One-shot F1 reads each episode's first trigger only (Premature: first trigger before t* - 20, of the "
+          "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate).", "",
+          "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | one-shot F1 | Premature "
+          "| step AUROC | step AP | vs controls |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for m in METHODS:
         k = method_key(e1, m)
-        gf1 = e1["methods"][k]["test"].get("group_f1", {})
+        test = e1["methods"][k]["test"]
+        gf1, oneshot = test.get("group_f1", {}), test.get("oneshot", {})
+        oneshot_ci = e1["methods"][k]["ci"].get("oneshot_f1")
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
                  + "/".join(_pct(gf1.get(g)) for g in groups)
-                 + f" | {_ci(*_metric(e1, k, 'r_worst'))} | {status.get(k, {}).get('status', 'n/a')} |")
+                 + f" | {_ci(*_metric(e1, k, 'r_worst'))} | {_ci(oneshot.get('f1'), oneshot_ci)}"
+                 f" | {oneshot.get('premature', 'n/a')}/{test['tp'] + test['fn']} | {_num(test.get('step_auroc'), 3)}"
+                 f" | {_num(test.get('step_ap'), 3)} | {status.get(k, {}).get('status', 'n/a')} |")
     L += ["", "## Readout ablation (the `cab` export)", "", "| readout | F1 | False Completion | R_worst |",
           "|---|---|---|---|"]
     for r in E1_READOUTS:

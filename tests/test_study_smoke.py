@@ -163,7 +163,8 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     e1 = json.loads((out / "e1" / "results.json").read_text())
     assert "always_fire_f1" in e1 and all("oneshot" in r["test"] for r in e1["methods"].values())
     assert "Always-fire F1 on this bank" in (out / "e1" / "table.md").read_text()
-    assert (out / "dev_curves.png").is_file() and "dev window AUROC" in report and "| one-shot F1 | Premature |" in report
+    assert (out / "dev_curves.png").is_file() and "dev window AUROC" in report
+    assert "| one-shot F1 | Premature |" in report and "Always-fire F1 on this bank" in report
     # the learn preset's verdict on the smoke study's control scores (its stages are these same commands)
     controls = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}

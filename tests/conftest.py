@@ -87,3 +87,14 @@ def dev_shards(tmp_path_factory):
     build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0.0,
                                    test_fraction=0.0, crop=CropConfig(pre_event=20, post_buffer=4)), progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def reference_run(demo_shards, tmp_path_factory):
+    """An uninterrupted 2-rank run of 4 steps with checkpoints at steps 2 and 4 (test_training's resume tests, and
+    the plain side of test_dev_pass's 2-rank comparison): one torchrun for the session."""
+    from test_training import base_args, torchrun
+
+    run = tmp_path_factory.mktemp("reference")
+    torchrun(2, base_args(demo_shards, run))
+    return run

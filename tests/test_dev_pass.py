@@ -54,13 +54,13 @@ def test_dev_pass_logs_every_interval_and_the_last_step_and_leaves_training_bit_
 
 
 def test_two_ranks_give_the_same_training_losses_with_the_dev_pass_and_the_same_dev_metrics(demo_shards, dev_shards,
-                                                                                         tmp_path):
-    args = {"max_steps": 4, "save_interval": 0, "dev_examples": 10, "dev_interval": 2}
+                                                                                         reference_run, tmp_path):
+    """The plain side is the session's 2-rank reference run (same arguments, no dev pass)."""
+    args = {"dev_examples": 10, "dev_interval": 2}
     torchrun(2, base_args(demo_shards, tmp_path / "dev2", dev_shards=dev_shards, **args))
-    torchrun(2, base_args(demo_shards, tmp_path / "plain2", max_steps=4, save_interval=0))
     in_process(demo_shards, tmp_path / "dev1", dev_shards=dev_shards, **args)
     train2, dev2 = records(tmp_path / "dev2")
-    plain2, _ = records(tmp_path / "plain2")
+    plain2, _ = records(reference_run)
     _, dev1 = records(tmp_path / "dev1")
     assert [r["loss"] for r in train2] == [r["loss"] for r in plain2]
     assert [r["step"] for r in dev2] == [2, 4] and len(dev2) == 2      # logged once (rank 0), not per rank

@@ -84,7 +84,10 @@ def test_the_equivalence_runs_have_unequal_target_counts_per_rank(demo_shards):
     assert sum(a != b for a, b in counts) >= cfg.max_steps // 2, counts
 
 
-@pytest.mark.parametrize("optimizer", ["adamw", "adafactor", "apollo", "apollo-mini"])
+# AdamW and APOLLO-Mini (a projected optimizer): the loop's global normalisation and accumulation do not depend on
+# the optimizer; every optimizer's own DTensor-shard arithmetic is checked 2 ranks vs 1 process in test_optimizers
+# (the four-way parametrisation cost ~45 s of the 15-minute CI budget for no extra path).
+@pytest.mark.parametrize("optimizer", ["adamw", "apollo-mini"])
 def test_one_rank_and_two_ranks_with_accumulation_take_the_same_steps(demo_shards, tmp_path, optimizer):
     one, two = tmp_path / "one", tmp_path / "two"
     torchrun(1, base_args(demo_shards, one, per_device_batch_size=4, **{"optimizer.type": optimizer}, **UNEQUAL))
@@ -100,14 +103,6 @@ def test_one_rank_and_two_ranks_with_accumulation_take_the_same_steps(demo_shard
         assert (wa[k] - wb[k]).norm() <= 1e-5 * wa[k].norm() + 1e-12, k
         moved += int(not torch.equal(wa[k], w0[k]))
     assert moved > len(wa) // 2  # the comparison is about real updates, not untouched weights
-
-
-@pytest.fixture(scope="module")
-def reference_run(demo_shards, tmp_path_factory):
-    """An uninterrupted 2-rank run of 4 steps with checkpoints at steps 2 and 4."""
-    run = tmp_path_factory.mktemp("reference")
-    torchrun(2, base_args(demo_shards, run))
-    return run
 
 
 def rewind_to_step_2(reference_run, dst):

@@ -203,3 +203,16 @@ def test_scripted_control_keys_the_expert_noise(setup, tmp_path):
     with pytest.raises(ValueError, match=r"was run with expert_noise 0\.0, this run has 0\.1; .*--overwrite true"):
         run_e2([str(export)], out, **{**kw, "expert_noise": 0.1})
     assert snapshot(out) == before
+
+
+def test_a_calibration_without_the_second_exports_rule_is_refused_before_any_episode(setup, tmp_path):
+    """CD over two exports whose calibration holds only the first one's rule: one line, and no episode of the
+    first export is written (every rule is checked before the first episode runs)."""
+    root, export, cal, _ = setup
+    other = make_export(root / "binary", tiny_config("binary"), seed=1)
+    out = tmp_path / "two"
+    out.mkdir()
+    with pytest.raises(ValueError) as err:
+        run_e2([str(export), str(other)], out, calibration=cal, **BASE)
+    assert "\n" not in str(err.value) and "no rule for method 'binary'" in str(err.value), str(err.value)
+    assert not (out / EPISODES_FILE).exists() and not (out / REFERENCE_FILE).exists()

@@ -300,9 +300,28 @@ class _RunSettings:
                              f"to start {out} afresh, or another --out")
 
 
+def _switch_rule(policy, export, calib, readout: str):
+    """The frozen CD rule of ``policy``'s method (one clear line if the file has none or it is another export's)."""
+    method = policy.method_names((readout,))[0]
+    try:   # weights: a rule calibrated on other weights is refused
+        return calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None,
+                              weights=(policy.weights_sha256, export))
+    except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
+        raise ValueError(err.args[0]) from None
+
+
+def _check_rules(exports, identities, calib, readout: str) -> None:
+    """Every export's CD rule before any episode runs, so a refusal leaves the folder as it was (each export is
+    loaded once more for it; the policies are not kept)."""
+    for export, ident in zip(exports, identities):
+        _switch_rule(EvalPolicy.load(export, ident.name), export, calib, readout)
+
+
 def _run_held(exports, identities, out, path, ref_path, finished, references, run, calib, calibration, task_sets,
               episodes_per_task, videos_per_task, progress) -> tuple[list[dict], dict]:
     """``run_e2`` once the folder is held and every record in it matches ``run``."""
+    if calib is not None and "cd" in run.switching:
+        _check_rules(exports, identities, calib, run.readout)
     done = {r["key"] for r in finished + references}
     env, control, stride, greedy, seed, batch_size = run.env, run.control, run.stride, run.greedy, run.seed, \
         run.batch_size
@@ -321,12 +340,7 @@ def _run_held(exports, identities, out, path, ref_path, finished, references, ru
             raise ValueError(f"{export}/manifest.json changed while this run started (sha256 "
                              f"{ident.weights_sha256[:12]}... then {policy.weights_sha256[:12]}...)")
         method = policy.method_names((readout,))[0]
-        try:
-            rule = calib.rule_for(method, policy.head, policy.bpt_window, readout if policy.is_bpt else None,
-                                  weights=(policy.weights_sha256, export)) \
-                if calib is not None and "cd" in switching else None   # weights: a rule of other weights is refused
-        except KeyError as err:  # no rule for this method: one clear line (exit code 2), not a traceback
-            raise ValueError(err.args[0]) from None
+        rule = _switch_rule(policy, export, calib, readout) if calib is not None and "cd" in switching else None
         learnable = None
         if rule is not None and rule.kernel == "learnable":
             learnable = LearnableReadout.from_json(calib.entry(method).learnable, f"{calibration}: methods.{method}")

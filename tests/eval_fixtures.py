@@ -1,4 +1,5 @@
-"""Test-side builders for evaluation: tiny exports written from seeded random policies (no training).
+"""Test-side builders for evaluation: tiny exports written from seeded random policies (no training), and
+``evaluate.py`` run in this process as its ``__main__`` runs it.
 
 An export made here goes through ``prismatic_cab.export.exporter.write_export``, the same writer the
 checkpoint exporter uses, so evaluation tests load real export folders.
@@ -6,6 +7,7 @@ checkpoint exporter uses, so evaluation tests load real export folders.
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import torch
@@ -13,6 +15,29 @@ import torch
 from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.export.exporter import trainable_state, write_export
 from prismatic_cab.models import get_policy
+from prismatic_cab.util.cli import run_cli
+
+EVALUATE_SCRIPT = Path(__file__).resolve().parents[1] / "vla_scripts" / "evaluate.py"
+
+
+def load_evaluate_script():
+    """``vla_scripts/evaluate.py`` as a module (its ``main``), without a subprocess."""
+    spec = importlib.util.spec_from_file_location("evaluate_script", EVALUATE_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def run_evaluate(evaluate, capsys, *args) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of ``evaluate.py ARGS`` run as its ``__main__`` does (``run_cli``)."""
+    capsys.readouterr()
+    try:
+        run_cli(evaluate.main, [str(a) for a in args])
+        code = 0
+    except SystemExit as err:
+        code = err.code
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def make_export(out: Path, cfg, seed: int = 0, jpeg_quality: int | None = 90) -> Path:

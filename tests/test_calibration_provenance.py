@@ -11,14 +11,13 @@ process via ``run_cli``) and must be one ``error:`` line that leaves the results
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import json
 from pathlib import Path
 
 import pytest
 from conftest import tiny_config
-from eval_fixtures import make_export
+from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
 from prismatic_cab.eval import e1_exports, scoring
 from prismatic_cab.eval.bank import Bank
@@ -34,20 +33,12 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 @pytest.fixture(scope="module")
 def evaluate():
-    spec = importlib.util.spec_from_file_location("evaluate_script", ROOT / "vla_scripts" / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_evaluate_script()
 
 
 def cli(evaluate, capsys, *args) -> tuple[int, str]:
-    capsys.readouterr()
-    try:
-        run_cli(evaluate.main, [str(a) for a in args])
-        code = 0
-    except SystemExit as err:
-        code = err.code
-    return code, capsys.readouterr().err
+    code, _, err = run_evaluate(evaluate, capsys, *args)
+    return code, err
 
 
 def snapshot(folder: Path) -> dict:

@@ -10,19 +10,17 @@ results folder is byte-identical afterwards (but for the empty lock file ``util.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import tiny_config
-from eval_fixtures import make_export
+from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
 from prismatic_cab.eval import e1_exports
 from prismatic_cab.eval.bank_builder import build_bank
 from prismatic_cab.eval.scores_io import ScoreRecord, write_scores
-from prismatic_cab.util.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,21 +29,13 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 @pytest.fixture(scope="module")
 def evaluate():
-    spec = importlib.util.spec_from_file_location("evaluate_script", ROOT / "vla_scripts" / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_evaluate_script()
 
 
 def cli(evaluate, capsys, *args) -> tuple[int, str]:
     """(exit code, stderr) of ``evaluate.py ARGS`` run as its ``__main__`` does."""
-    capsys.readouterr()
-    try:
-        run_cli(evaluate.main, [str(a) for a in args])
-        code = 0
-    except SystemExit as err:
-        code = err.code
-    return code, capsys.readouterr().err
+    code, _, err = run_evaluate(evaluate, capsys, *args)
+    return code, err
 
 
 def refused(evaluate, capsys, folder: Path, *args) -> str:

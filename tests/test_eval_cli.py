@@ -7,7 +7,6 @@ exit code 2 and one ``error:`` line included) so the file stays within its time 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -17,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import tiny_config
-from eval_fixtures import make_export
+from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
 from prismatic_cab.conf import BPTCompletionConfig, ModelConfig
 from prismatic_cab.eval.bank_builder import build_bank
@@ -39,21 +38,12 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 @pytest.fixture(scope="module")
 def evaluate():
-    spec = importlib.util.spec_from_file_location("evaluate_script", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_evaluate_script()
 
 
 def _cli(evaluate, capsys, *args) -> tuple[int, dict | None, str]:
     """Run evaluate.py's main as its ``__main__`` does: (exit code, last-line JSON summary, stderr)."""
-    capsys.readouterr()
-    try:
-        run_cli(evaluate.main, [str(a) for a in args])
-        code = 0
-    except SystemExit as err:
-        code = err.code
-    out, err = capsys.readouterr()
+    code, out, err = run_evaluate(evaluate, capsys, *args)
     lines = out.strip().splitlines()
     return code, (json.loads(lines[-1]) if code == 0 and lines else None), err
 

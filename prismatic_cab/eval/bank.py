@@ -92,6 +92,18 @@ class BankEpisode:
         return task_group(self.task)
 
 
+def read_bank_json(root: str | Path) -> object:
+    """The parsed ``bank.json`` of ``root`` (one line naming the folder or file if it is missing or not JSON)."""
+    root = Path(root)
+    path = root / BANK_FILE
+    if not path.is_file():
+        raise BankError(f"{root}: not a bank (no {BANK_FILE}; build one with vla_scripts/build_bank.py)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise BankError(f"{path}: not valid JSON ({err})") from None
+
+
 @dataclass(frozen=True)
 class Bank:
     root: Path
@@ -100,15 +112,7 @@ class Bank:
 
     @classmethod
     def load(cls, root: str | Path) -> Bank:
-        root = Path(root)
-        path = root / BANK_FILE
-        if not path.is_file():
-            raise BankError(f"{root}: not a bank (no {BANK_FILE}; build one with vla_scripts/build_bank.py)")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as err:
-            raise BankError(f"{path}: not valid JSON ({err})") from None
-        return cls.from_json(root, data)
+        return cls.from_json(Path(root), read_bank_json(root))
 
     @classmethod
     def from_json(cls, root: Path, data: object) -> Bank:

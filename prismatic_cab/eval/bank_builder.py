@@ -35,7 +35,7 @@ import numpy as np
 from tqdm import tqdm
 
 from prismatic_cab.data.tasks import get_task
-from prismatic_cab.eval.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, sealed_bank_json
+from prismatic_cab.eval.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_bank_json, sealed_bank_json
 from prismatic_cab.eval.envs import TestbedEnv, instruction_of
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
@@ -241,12 +241,7 @@ def seal_bank(root: str | Path) -> dict:
     root = Path(root)
     path = root / BANK_FILE
     with hold_output_folder(root):
-        if not path.is_file():
-            raise BankError(f"{root}: not a bank (no {BANK_FILE}; build one with vla_scripts/build_bank.py)")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as err:
-            raise BankError(f"{path}: not valid JSON ({err})") from None
+        data = read_bank_json(root)
         if isinstance(data, dict) and "split" not in data:
             raise BankError(f"{path}: missing field 'split' (dev or test)")
         if isinstance(data, dict) and isinstance(data.get("episodes"), list):

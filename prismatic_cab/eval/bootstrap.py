@@ -34,6 +34,7 @@ from prismatic_cab.eval.metrics import (
     E1Indicators,
     OneShotIndicators,
     e1_from_counts,
+    nan_to_none,
     present_groups,
     worst_case_regret,
 )
@@ -86,14 +87,8 @@ def percentile_ci(samples: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.nd
     return lo, hi
 
 
-def _num(x) -> float | None:
-    """JSON-safe float: NaN -> None."""
-    x = float(x)
-    return None if np.isnan(x) else x
-
-
 def ci_pair(lo, hi) -> list[float | None]:
-    return [_num(lo), _num(hi)]
+    return [nan_to_none(lo), nan_to_none(hi)]
 
 
 def format_pm(x, ci: Sequence | None = None, percent: bool = True, digits: int = 1) -> str:
@@ -198,8 +193,8 @@ def bootstrap_e1(indicators: Mapping[str, E1Indicators], n_boot: int = DEFAULT_R
         lo[k], hi[k] = percentile_ci(reps[k])
     result: dict = {"methods": {}, "paired": {}, "n_bootstrap": int(n_boot), "seed": seed, "groups": groups}
     for j, m in enumerate(methods):
-        p = {k: _num(point[k][0, j]) for k in scalar}
-        p["group_f1"] = {g: _num(point["group_f1"][0, j, i]) for i, g in enumerate(groups)}
+        p = {k: nan_to_none(point[k][0, j]) for k in scalar}
+        p["group_f1"] = {g: nan_to_none(point["group_f1"][0, j, i]) for i, g in enumerate(groups)}
         c = {k: ci_pair(lo[k][j], hi[k][j]) for k in scalar}
         c["group_f1"] = {g: ci_pair(lo["group_f1"][j, i], hi["group_f1"][j, i]) for i, g in enumerate(groups)}
         result["methods"][m] = {"point": p, "ci": c}
@@ -211,11 +206,11 @@ def bootstrap_e1(indicators: Mapping[str, E1Indicators], n_boot: int = DEFAULT_R
             entry = {}
             for k in scalar:
                 d_lo, d_hi = percentile_ci(reps[k][:, r] - reps[k][:, j])
-                entry[k] = {"diff": _num(point[k][0, r] - point[k][0, j]), "ci": ci_pair(d_lo, d_hi)}
+                entry[k] = {"diff": nan_to_none(point[k][0, r] - point[k][0, j]), "ci": ci_pair(d_lo, d_hi)}
             entry["group_f1"] = {}
             for i, g in enumerate(groups):
                 d_lo, d_hi = percentile_ci(reps["group_f1"][:, r, i] - reps["group_f1"][:, j, i])
-                entry["group_f1"][g] = {"diff": _num(point["group_f1"][0, r, i] - point["group_f1"][0, j, i]),
+                entry["group_f1"][g] = {"diff": nan_to_none(point["group_f1"][0, r, i] - point["group_f1"][0, j, i]),
                                         "ci": ci_pair(d_lo, d_hi)}
             result["paired"][f"{reference} - {m}"] = entry
     return result

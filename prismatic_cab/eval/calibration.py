@@ -62,7 +62,6 @@ records where its rules came from, and every reader checks what it can:
 from __future__ import annotations
 
 import json
-import math
 import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -71,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import DELTA, e1_from_counts, indicators_from_triggers, window_bounds
+from prismatic_cab.eval.metrics import DELTA, e1_from_counts, indicators_from_triggers, nan_to_none, window_bounds
 from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers
 from prismatic_cab.util.io import atomic_write_json
 
@@ -213,12 +212,12 @@ def calibrate(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], kerne
     best = int(order[0])
     rule = SwitchRule(kernel=kernel, theta=float(theta[best]), L=int(L_arr[best]), H=H)
     dev = {"tp": int(tp[best]), "fn": int(fn[best]), "fp": int(fp[best]), "tn": int(tn[best]),
-           "n_episodes": len(scores), **{k: _json_float(v[best]) for k, v in rates.items()}}
+           "n_episodes": len(scores), **{k: nan_to_none(v[best]) for k, v in rates.items()}}
     per_L = []
     for L in grid:
         i = next(int(j) for j in order if L_arr[j] == L)
         per_L.append({"L": L, "theta": float(theta[i]), "f1": float(f1[i]),
-                      "false_completion": _json_float(rates["false_completion"][i])})
+                      "false_completion": nan_to_none(rates["false_completion"][i])})
     return Calibration(rule=rule, dev=dev, grid=per_L)
 
 
@@ -234,7 +233,7 @@ def _calibrate_oneshot(scores, t_stars, kernel, grid, delta, H) -> Calibration:
     for L in grid:
         i = next(int(j) for j in order if c["L"][j] == L)
         per_L.append({"L": L, "theta": float(c["theta"][i]), "oneshot_f1": float(rates["f1"][i]),
-                      "false_completion": _json_float(rates["false_completion"][i])})
+                      "false_completion": nan_to_none(rates["false_completion"][i])})
     return Calibration(rule=rule, dev=rule_dev_metrics(scores, t_stars, rule, delta), grid=per_L)
 
 
@@ -246,12 +245,7 @@ def rule_dev_metrics(scores: Sequence[np.ndarray], t_stars: Sequence[int | None]
     tp, fn, fp, tn = (int(x) for x in ind.outcome_columns().sum(axis=0))
     rates = e1_from_counts(tp, fn, fp, tn)
     return {"tp": tp, "fn": fn, "fp": fp, "tn": tn, "n_episodes": len(scores),
-            **{k: _json_float(v) for k, v in rates.items()}}
-
-
-def _json_float(x) -> float | None:
-    x = float(x)
-    return None if math.isnan(x) else x
+            **{k: nan_to_none(v) for k, v in rates.items()}}
 
 
 # ------------------------------------------------------------------------------ calibration.json

@@ -83,6 +83,7 @@ from prismatic_cab.eval.metrics import (
     always_fire_f1,
     e1_summary,
     episode_indicators,
+    nan_to_none,
     oneshot_indicators,
     oneshot_summary,
 )
@@ -137,16 +138,12 @@ def dev_detection_metrics(records: Sequence[ScoreRecord], rule: SwitchRule, delt
     oneshot = oneshot_summary(oneshot_indicators([triggers(s, rule) for s in scores], t_stars, tasks, delta))
     pooled = PooledSteps.from_streams(scores, t_stars, delta)
     point = pooled.point()
-    out = {"oneshot": oneshot, "step_auroc": _finite_or_none(point["auroc"]), "step_ap": _finite_or_none(point["ap"]),
+    out = {"oneshot": oneshot, "step_auroc": nan_to_none(point["auroc"]), "step_ap": nan_to_none(point["ap"]),
            "step_base_rate": float(pooled.positive.mean())}
     if bootstrap:
         lo, hi = percentile_ci(pooled.metrics(replicate_weights(tasks, bootstrap, seed))["ap"])
         out["ci"] = {"step_ap": ci_pair(lo, hi)}
     return out
-
-
-def _finite_or_none(x: float) -> float | None:
-    return None if np.isnan(x) else float(x)
 
 
 def calibrate_methods(dev_records: Sequence[ScoreRecord], *, L_grid: Sequence[int] = DEFAULT_L_GRID,

@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import numpy as np
-
 from prismatic_cab.eval.bootstrap import (
     DEFAULT_REPLICATES,
     ci_pair,
@@ -34,15 +32,10 @@ from prismatic_cab.eval.bootstrap import (
     replicate_weights,
     weighted_sums,
 )
-from prismatic_cab.eval.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators
+from prismatic_cab.eval.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators, nan_to_none
 
 _SWITCHING_ORDER = {"fs": 0, "cd": 1}
 _SWITCHING_LABEL = {"fs": "FS", "cd": "CD", "off": "OFF"}
-
-
-def _num(x) -> float | None:
-    x = float(x)
-    return None if np.isnan(x) else x
 
 
 def summarize_entry(records: Sequence[Mapping], n_boot: int = DEFAULT_REPLICATES, seed: int = 0,
@@ -52,7 +45,7 @@ def summarize_entry(records: Sequence[Mapping], n_boot: int = DEFAULT_REPLICATES
     counts = ind.counts()
     point = e2_from_counts(counts)
     reps = e2_from_counts(weighted_sums(replicate_weights(ind.strata, n_boot, seed), ind.columns))
-    out = {m: _num(point[m]) for m in E2_METRICS}
+    out = {m: nan_to_none(point[m]) for m in E2_METRICS}
     out.update({"n_episodes": len(records), "n_single": int(counts[1]), "n_composite": int(counts[3]),
                 "n_first_done": int(counts[5]), "n_timed": int(counts[7])})
     ci = {}

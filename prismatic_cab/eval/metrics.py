@@ -48,6 +48,12 @@ E1_METRICS: tuple[str, ...] = ("precision", "recall", "f1", "false_completion")
 E2_METRICS: tuple[str, ...] = ("single_sr", "composite_sr", "sr2_given_1", "premature", "overrun", "hit")
 
 
+def nan_to_none(x) -> float | None:
+    """JSON-safe float: NaN (an undefined rate) -> None, written as null; the one such helper of ``eval``."""
+    x = float(x)
+    return None if np.isnan(x) else x
+
+
 def task_group(task: str) -> str:
     """``craft`` from ``craft:crafting_table`` (task ids are ``group:target``)."""
     group, sep, target = str(task).partition(":")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands, run_stage
-from prismatic_cab.study.stages import stage_data, train_all, write_control_scores
+from prismatic_cab.study.stages import run_e1_controls, stage_banks, stage_data, stage_exports, train_all
 from prismatic_cab.training.curves import read_metrics
 
 LEARN_METHODS = ("binary", "cab")
@@ -32,23 +32,6 @@ def stage_learn_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]
     return trained["commands"], trained["runs"]
 
 
-def stage_learn_exports(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    cmds = [(m, [PY, str(SCRIPTS / "export.py"), "--checkpoint", str(out / "train" / m / "checkpoints" / "latest"),
-                 "--out", str(out / "exports" / m)]) for m in LEARN_METHODS]
-    run_commands("exports", out, cmds, p.parallel)
-    return [c for _, c in cmds], {m: str(out / "exports" / m) for m in LEARN_METHODS}
-
-
-def stage_learn_banks(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    pool = [*p.bank_experts, *(f"export:{out / 'exports' / m}" for m in LEARN_METHODS)]
-    cmds = [(split, [PY, str(SCRIPTS / "build_bank.py"), "--out", str(out / "banks" / split), "--split", split,
-                     "--episodes_per_task", str(p.bank_episodes_per_task), "--tasks", listing(p.tasks),
-                     "--behaviour", listing(pool), "--workers", "1", "--seed", "0",
-                     "--horizon", str(p.bank_horizon)]) for split in ("dev", "test")]
-    res = run_commands("banks", out, cmds, 2)
-    return [c for _, c in cmds], {split: {"episodes": r.get("episodes")} for split, r in res.items()}
-
-
 def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     """E1 of both methods (full readout), then the same score files with the constant control beside them."""
     e1 = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(out / "banks" / "dev"),
@@ -57,15 +40,8 @@ def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
           "--names", listing(LEARN_METHODS), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),
           "--out", str(out / "e1"), "--recalibrate", "true", *THREADS]
     run_commands("e1", out, [("e1", e1)], 1)
-    ctrl = out / "e1_controls"
-    for split in ("dev", "test"):
-        write_control_scores(out / "e1" / f"scores_{split}.jsonl", ctrl / f"scores_{split}.jsonl",
-                             seed=1 if split == "dev" else 2)
-    controls = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_scores", str(ctrl / "scores_dev.jsonl"),
-                "--test_scores", str(ctrl / "scores_test.jsonl"), "--bootstrap", str(p.bootstrap),
-                "--out", str(ctrl / "eval"), "--recalibrate", "true", *THREADS]
-    run_commands("e1", out, [("controls", controls)], 1)
-    return [e1, controls], {"results": str(ctrl / "eval" / "results.json")}
+    controls, summary = run_e1_controls("e1", out, p)
+    return [e1, controls], summary
 
 
 def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict:
@@ -104,8 +80,9 @@ def learn_verdict(results: dict, last_dev: dict[str, dict], paired: dict[str, di
 def run_learn(out: Path, p: StudyPreset) -> dict:
     """Every stage in order (each resumable by its marker), then the verdict (also ``out/learn.json``)."""
     records = {}
-    for name, body in (("data", stage_data), ("train", stage_learn_train), ("exports", stage_learn_exports),
-                       ("banks", stage_learn_banks), ("e1", stage_learn_e1)):
+    for name, body in (("data", stage_data), ("train", stage_learn_train),
+                       ("exports", lambda out, p: stage_exports(out, p, LEARN_METHODS)),
+                       ("banks", lambda out, p: stage_banks(out, p, LEARN_METHODS)), ("e1", stage_learn_e1)):
         records[name] = run_stage(out, name, lambda body=body: body(out, p))
     results = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
     last_dev = {}

@@ -136,23 +136,23 @@ def stage_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     return trained["commands"], {"setting": name, "overrides": list(overrides), **trained["runs"]}
 
 
-def stage_exports(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+def stage_exports(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -> tuple[list[list[str]], dict]:
     cmds = [(m, [PY, str(SCRIPTS / "export.py"), "--checkpoint", str(train_dir(out, p, m) / "checkpoints" / "latest"),
-                 "--out", str(out / "exports" / m)]) for m in METHODS]
+                 "--out", str(out / "exports" / m)]) for m in methods]
     res = run_commands("exports", out, cmds, p.parallel)
     return [c for _, c in cmds], {m: {"step": r.get("step"), "num_parameters": r.get("num_parameters")}
                                   for m, r in res.items()}
 
 
-def behaviours(out: Path, p: StudyPreset) -> list[str]:
-    return [*p.bank_experts, *[f"export:{out / 'exports' / m}" for m in METHODS]]
+def behaviours(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -> list[str]:
+    return [*p.bank_experts, *[f"export:{out / 'exports' / m}" for m in methods]]
 
 
-def stage_banks(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+def stage_banks(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -> tuple[list[list[str]], dict]:
     workers = max(1, p.workers // 2) if p.parallel > 1 else p.workers
     cmds = [(split, [PY, str(SCRIPTS / "build_bank.py"), "--out", str(out / "banks" / split), "--split", split,
                      "--episodes_per_task", str(p.bank_episodes_per_task), "--tasks", listing(p.tasks),
-                     "--behaviour", listing(behaviours(out, p)), "--workers", str(workers), "--seed", "0",
+                     "--behaviour", listing(behaviours(out, p, methods)), "--workers", str(workers), "--seed", "0",
                      "--horizon", str(p.bank_horizon)]) for split in ("dev", "test")]
     res = run_commands("banks", out, cmds, min(2, p.parallel))
     groups = sorted({t.split(":")[0] for t in p.tasks})
@@ -206,15 +206,21 @@ def write_control_scores(src: Path, dst: Path, seed: int) -> dict:
     return {"methods": len(by_method), "controls": len(by_method) + 1}
 
 
-def stage_e1_controls(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+def run_e1_controls(stage: str, out: Path, p: StudyPreset) -> tuple[list[str], dict]:
+    """``out/e1``'s score files plus the controls (``write_control_scores``), evaluated into ``e1_controls/eval``."""
     ctrl = out / "e1_controls"
     info = {split: write_control_scores(out / "e1" / f"scores_{split}.jsonl", ctrl / f"scores_{split}.jsonl",
                                         seed=1 if split == "dev" else 2) for split in ("dev", "test")}
     cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_scores", str(ctrl / "scores_dev.jsonl"),
            "--test_scores", str(ctrl / "scores_test.jsonl"), "--bootstrap", str(p.bootstrap),
            "--out", str(ctrl / "eval"), "--recalibrate", "true", *THREADS]
-    run_commands("e1_controls", out, [("e1_controls", cmd)], 1)
-    return [cmd], {"results": str(ctrl / "eval" / "results.json"), "score_files": info}
+    run_commands(stage, out, [("e1_controls", cmd)], 1)
+    return cmd, {"results": str(ctrl / "eval" / "results.json"), "score_files": info}
+
+
+def stage_e1_controls(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
+    cmd, summary = run_e1_controls("e1_controls", out, p)
+    return [cmd], summary
 
 
 def e2_command(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...], tasks: list[str], episodes: int,

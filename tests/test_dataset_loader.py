@@ -194,3 +194,46 @@ def test_collated_batch_feeds_the_policy(shards):
     parts = policy.loss(policy(batch), batch)
     assert torch.isfinite(parts.mean())
     assert Path(ds.root).exists()
+
+
+def test_no_event_segments_cover_eventless_recordings_and_label_every_step_no_event(tmp_path):
+    """crop.negatives_per_recording (issue 18's flag): a recording without any event of the built tasks becomes
+    whole-recording segments, one per chosen task, whose every label is d = NO_EVENT (OW); recordings with an event
+    keep only their event crops; 0 (the default) builds none."""
+    from prismatic_cab.completion.targets import NO_EVENT
+
+    table = "minecraft.craft_item:minecraft.crafting_table"
+    tasks = ["mine:oak_log", "craft:crafting_table"]
+    write_synthetic_recording(tmp_path / "rec", SyntheticSpec("with_event", num_lines=50, increments={LOG: [30]}))
+    for i in range(2):
+        write_synthetic_recording(tmp_path / "rec", SyntheticSpec(f"eventless{i}", num_lines=40 + i, seed=i,
+                                                                  null_every=5, increments={table: []}))
+    built = {}
+    for n in (0, 1, 2):
+        out = tmp_path / f"shards{n}"
+        built[n] = build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(out), tasks=tasks,
+                                                  dev_fraction=0, test_fraction=0,
+                                                  crop=CropConfig(pre_event=10, negatives_per_recording=n)),
+                                progress=False)
+        assert [e["recording"] for e in built[n]["events"]] == ["with_event"]
+        assert sum(built[n]["counts"]["no_event_segments_per_task"].values()) == 2 * n
+    ds = dataset(tmp_path / "shards2", drop_null_actions=True)
+    negatives = [s for s in ds.segments if s["meta"]["t_star"] is None]
+    assert sorted((s["meta"]["recording"], s["meta"]["task"]) for s in negatives) == \
+        sorted((f"eventless{i}", t) for i in range(2) for t in tasks)
+    vocab = BPTVocab(20)
+    for s in negatives:
+        m = s["meta"]
+        assert (m["start"], m["stop"], m["decision_lo"], m["decision_hi"]) == (0, 40 + int(m["recording"][-1]), 0,
+                                                                               m["stop"] - 1)
+    seen = 0
+    for i, (s, t) in enumerate(ds.examples):
+        if ds.segments[s]["meta"]["t_star"] is None:
+            item = ds[i]
+            assert (item["event_offset"] == NO_EVENT).all() and (item["bpt_ids"] == vocab.ow_id).all()
+            seen += 1
+    negative_steps = sum(m["stop"] - len(m["null_decisions"]) for m in (s["meta"] for s in negatives))
+    assert seen == negative_steps > 0
+    jittered = dataset(tmp_path / "shards2", t_star_jitter=5)
+    i = next(i for i, (s, _) in enumerate(jittered.examples) if jittered.segments[s]["meta"]["t_star"] is None)
+    assert (jittered[i]["event_offset"] == NO_EVENT).all()

@@ -165,3 +165,16 @@ def test_recorder_writes_the_vpt_format(tmp_path):
     assert lines[info["t_star"]]["stats"].get(key, 0) > lines[0]["stats"].get(key, 0)
     assert lines[info["t_star"] - 1]["stats"].get(key, 0) == lines[0]["stats"].get(key, 0)
     assert json.dumps(lines[0])  # plain json
+
+
+def test_full_horizon_recording_keeps_the_episode_after_the_expert_is_done(tmp_path):
+    """``full_horizon`` (issue 18's flag): the same episode, recorded on to max_steps instead of stopping when the
+    expert is done, as a bank's expert episodes run; the lines up to the stop are the same."""
+    from prismatic_cab.sim.demo_data import record_noisy_episode
+
+    short = record_noisy_episode("mine:oak_log", 0, tmp_path, "short", noise=0.1, max_steps=160)
+    full = record_noisy_episode("mine:oak_log", 0, tmp_path, "full", noise=0.1, max_steps=160,
+                                full_horizon=True)
+    assert short["success"] and short["steps"] < 160 and full["steps"] == 160 and full["t_star"] == short["t_star"]
+    a, b = read_jsonl(tmp_path / "short.jsonl"), read_jsonl(tmp_path / "full.jsonl")
+    assert a == b[:len(a)] and count_frames(tmp_path / "full.mp4") in (160, 161)

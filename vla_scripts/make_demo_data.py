@@ -5,6 +5,7 @@
 
 Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorded as VPT data.
 ``--noise eps`` adds the experts' behaviour noise (recoveries, hesitations; 0 = the noiseless expert).
+``--full_horizon true`` records all 600 steps of every episode, as an evaluation bank does (issue 18's flag).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ class DemoDataConfig:
     workers: int = 1
     noise: float = 0.0                   # expert behaviour-noise level in [0, 1]; 0 = noiseless (as before)
     split: str = "train"                 # train | dev: which seed range (dev: held-out shards for the dev curves)
+    full_horizon: bool = False           # record all 600 steps (the expert idles after success, as in a bank)
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
@@ -41,7 +43,8 @@ class DemoDataConfig:
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(DemoDataConfig, argv)
     truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
-                                 progress=sys.stderr.isatty(), noise=cfg.noise, purpose=cfg.split)
+                                 progress=sys.stderr.isatty(), noise=cfg.noise, purpose=cfg.split,
+                                 full_horizon=cfg.full_horizon)
     summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"]),
                "noise": cfg.noise, "successes": sum(bool(e["success"]) for e in truth["episodes"])}
     print(json.dumps(summary))

@@ -14,9 +14,14 @@ class CropConfig:
     post_buffer: int = 10
     context_frames: int = 4              # F: frames stored before the first decision step
     chunk_len: int = 6                   # C: actions stored after the last decision step
+    # issue 18's flag (off = the paper's design): a recording with no event of any built task also yields
+    # whole-recording segments labelled "no event" (d = NO_EVENT: out of window everywhere) for up to this many
+    # of the built tasks (chosen per recording by a hash), so training sees episodes where the event never comes
+    negatives_per_recording: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("pre_event", "bpt_window", "post_buffer", "context_frames", "chunk_len"):
+        for name in ("pre_event", "bpt_window", "post_buffer", "context_frames", "chunk_len",
+                     "negatives_per_recording"):
             value = getattr(self, name)
             require(isinstance(value, int) and value >= 0, f"crop.{name}", "an integer >= 0", value)
         require(self.context_frames >= 1 and self.chunk_len >= 1, "crop.context_frames/chunk_len", ">= 1",

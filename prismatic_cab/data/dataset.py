@@ -7,7 +7,8 @@ step mask for steps past the segment. With ``t_star_jitter`` a > 0 (the paper's 
 ablation) every label of example i (BPT ids and the baselines' d) uses t* + eps, eps ~ Unif{-a..a}
 drawn from (seed, i) alone, so the global batch stays a pure function of (seed, step) and resume
 is exact. The crop was cut at build time around the clean t*, so the jittered t* is clipped to the
-stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. Reads
+stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. A "no event"
+segment (t* null: ``crop.negatives_per_recording``) labels every step d = ``NO_EVENT`` (never jittered). Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from prismatic_cab.completion.bpt import BPTVocab
+from prismatic_cab.completion.targets import NO_EVENT
 from prismatic_cab.data.shards.format import decode_jpeg, load_npy
 from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.data.tasks import get_task
@@ -106,9 +108,11 @@ class CropDataset(torch.utils.data.Dataset):
             table = self._tables[s] = load_npy(self._read(seg, "actions.npy"))
         return table
 
-    def label_t_star(self, index: int, meta: dict) -> int:
+    def label_t_star(self, index: int, meta: dict) -> int | None:
         """The t* example ``index``'s labels use: the stored one, or jittered from (seed, index) and clipped
-        to the stored segment."""
+        to the stored segment; None for a "no event" segment."""
+        if meta["t_star"] is None:
+            return None
         t_star = int(meta["t_star"])
         a = self.t_star_jitter
         if a == 0:
@@ -136,7 +140,8 @@ class CropDataset(torch.utils.data.Dataset):
         steps = t + np.arange(self.chunk_len)
         valid = steps < meta["stop"]
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
-        offsets_d = steps - self.label_t_star(index, meta)
+        label_t_star = self.label_t_star(index, meta)
+        offsets_d = np.full_like(steps, NO_EVENT) if label_t_star is None else steps - label_t_star
         task = get_task(meta["task"])
         choice = zlib.crc32(f"{self.seed}/{s}/{t}".encode()) % len(task.instructions)
         return {

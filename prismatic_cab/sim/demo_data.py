@@ -3,6 +3,9 @@
 ``noise`` (default 0: exactly the noiseless expert of ``record_episode``) is the experts' behaviour-noise
 level (``prismatic_cab.sim.experts.noise``): random actions and wandering spells, i.e. recoveries and
 hesitations, so training data is not only perfect demonstrations (issue 11). Seeds stay in the train range.
+``full_horizon`` (issue 18's flag; default off: an episode ends once the expert is done) records every episode
+for the full 600 steps, the expert idling after success, as the evaluation banks' expert episodes do, so
+training sees the long post-event stretch and the failures a bank holds.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ DEFAULT_DEMO_TASKS = ("mine:oak_log", "combat:cow", "craft:crafting_table", "sme
 
 
 def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, noise: float,
-                         max_steps: int = 600) -> dict:
+                         max_steps: int = 600, full_horizon: bool = False) -> dict:
     """``record_episode`` with a noised expert (``make_expert(env, seed=seed, noise=noise)``)."""
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
     expert = make_expert(env, seed=seed + 7919, noise=noise)   # the noiseless expert's default seed
@@ -31,7 +34,7 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
     try:
         for _ in range(max_steps):
             _, _, terminated, truncated, _ = recorder.step(expert())
-            if expert.done or terminated or truncated:
+            if (expert.done and not full_horizon) or terminated or truncated:
                 break
     except BaseException:
         recorder.abort()
@@ -42,14 +45,15 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
 
 
 def _job(args) -> dict:
-    out, task, seed, name, noise = args
+    out, task, seed, name, noise, full_horizon = args
     if noise == 0:
-        return record_episode(task, seed, out, name)
-    return record_noisy_episode(task, seed, out, name, noise)
+        return record_episode(task, seed, out, name, full_horizon=full_horizon)
+    return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon)
 
 
 def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_task: int, seed: int,
-                         workers: int = 1, progress: bool = False, noise: float = 0.0, purpose: str = "train") -> dict:
+                         workers: int = 1, progress: bool = False, noise: float = 0.0, purpose: str = "train",
+                         full_horizon: bool = False) -> dict:
     """Record ``episodes_per_task`` expert episodes per task; ``purpose`` "dev" draws the seeds from the dev range
     (held-out shards for the trainer's dev curves: no layout of any training episode) and names them ``-dev-``."""
     if purpose not in ("train", "dev"):
@@ -68,7 +72,7 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
             episode_seed = check_seed(offset + seed * 100_003 + k * 7 + sum(map(ord, task)), purpose)
             group, target = task.split(":")
             jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}{tag}-s{seed}-{k:04d}",
-                         float(noise)))
+                         float(noise), bool(full_horizon)))
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))

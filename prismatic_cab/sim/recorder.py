@@ -63,14 +63,17 @@ class EpisodeRecorder:
         self.writer.abort()
 
 
-def record_episode(task: str, seed: int, out_dir: str | Path, name: str, max_steps: int = 600) -> dict:
+def record_episode(task: str, seed: int, out_dir: str | Path, name: str, max_steps: int = 600,
+                   full_horizon: bool = False) -> dict:
+    """One noiseless expert episode; it stops once the expert is done unless ``full_horizon`` (then it runs all
+    ``max_steps``, the expert idling after success as in an evaluation bank's episodes)."""
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
     expert = make_expert(env)
     recorder = EpisodeRecorder(env, out_dir, name)
     try:
         for _ in range(max_steps):
             _, _, terminated, truncated, _ = recorder.step(expert())
-            if expert.done or terminated or truncated:
+            if (expert.done and not full_horizon) or terminated or truncated:
                 break
     except BaseException:
         recorder.abort()

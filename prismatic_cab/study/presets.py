@@ -73,6 +73,12 @@ class StudyPreset:
     frame_size: int                   # shard frame size (the backbone's image_size)
     pipeline: str                     # "study": every stage; "learn": CaB + binary, E1 vs the constant control
     ablations: tuple[tuple[str, tuple[str, ...]], ...] = ()   # (row, extra train.py overrides of cab); () = none
+    # issue 18's data flags (all off by default = the paper's data): make_demo_data.py / build_shards.py overrides of
+    # the training and dev data, and further behaviour-noise levels recorded beside ``train_noise`` (each its own
+    # recordings folder, seed data_seed + 1 + i, the same episodes per task)
+    record_extra: tuple[str, ...] = ()
+    shards_extra: tuple[str, ...] = ()
+    extra_train_noise: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, expected: str) -> None:
@@ -110,6 +116,11 @@ class StudyPreset:
         need(self.pipeline in ("study", "learn"), "pipeline", "'study' or 'learn'")
         need(len(self.train_extra) % 2 == 0 and all(a.startswith("--") for a in self.train_extra[::2]),
              "train_extra", "overrides as '--field', 'value' pairs")
+        for name in ("record_extra", "shards_extra"):
+            extra = getattr(self, name)
+            need(len(extra) % 2 == 0 and all(a.startswith("--") for a in extra[::2]), name,
+                 "overrides as '--field', 'value' pairs")
+        need(all(0.0 <= x <= 1.0 for x in self.extra_train_noise), "extra_train_noise", "levels in [0, 1]")
         rows = [row for row, _ in self.ablations]
         need(len(set(rows)) == len(rows) and all(r.isidentifier() and r != "main" for r in rows), "ablations",
              "distinct row names (identifiers other than 'main', the main cab run)")
@@ -172,6 +183,18 @@ PRESETS["learn"] = StudyPreset(
     e2_episodes_per_task=1, e2_horizon=0, workers=2, sweep=(("testbed", ()),), select_bank_episodes_per_task=1,
     e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6,
     dev_examples=256, train_extra=(), frame_size=224, pipeline="learn")
+
+
+#: issue 18's data lever as its own row: training and dev data shaped like the evaluation banks -- every episode
+#: recorded for the full 600 steps (the post-event stretch a bank scores), decision steps over the whole episode
+#: (pre_event / post_buffer 600), noise levels 0.1 and 0.4 (the banks' expert pool; 0.4 fails often) and the
+#: failures kept as "no event" segments for each of the preset's tasks (shards built for those tasks only; the default
+#: builds every registered task's events). Half the episodes per level so the data stage stays short.
+PRESETS["learn_bank_like"] = replace(
+    PRESETS["learn"], name="learn_bank_like", train_episodes_per_task=32, extra_train_noise=(0.4,),
+    dev_episodes_per_task=4, record_extra=("--full_horizon", "true"),
+    shards_extra=("--crop.pre_event", "600", "--crop.post_buffer", "600", "--crop.negatives_per_recording", "4",
+                  "--tasks", "[" + ", ".join(PRESETS["learn"].tasks) + "]"))
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),

@@ -17,19 +17,24 @@ from prismatic_cab.util.io import atomic_write_text
 
 
 def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    """Training recordings and shards, and the held-out dev shards (dev-split seeds) of the trainings' dev curves."""
+    """Training recordings and shards, and the held-out dev shards (dev-split seeds) of the trainings' dev curves.
+    Further noise levels (``extra_train_noise``) are recorded into sub-folders the shard build reads with the rest."""
     cmds, summary = [], {}
     for name, split, episodes in (("", "train", p.train_episodes_per_task), ("dev_", "dev", p.dev_episodes_per_task)):
         rec, shards = out / "data" / f"{name}recordings", out / "data" / f"{name}shards"
-        c1 = [PY, str(SCRIPTS / "make_demo_data.py"), "--out", str(rec), "--episodes_per_task", str(episodes),
-              "--seed", str(p.data_seed), "--tasks", listing(p.tasks), "--workers", str(p.workers),
-              "--noise", str(p.train_noise), "--split", split]
+        levels = [(rec, p.data_seed, p.train_noise)] + [(rec / f"noise{x}", p.data_seed + 1 + i, x)
+                                                        for i, x in enumerate(p.extra_train_noise)]
+        for folder, seed, noise in levels:
+            c1 = [PY, str(SCRIPTS / "make_demo_data.py"), "--out", str(folder), "--episodes_per_task", str(episodes),
+                  "--seed", str(seed), "--tasks", listing(p.tasks), "--workers", str(p.workers),
+                  "--noise", str(noise), "--split", split, *p.record_extra]
+            key = f"{name}recordings" + ("" if folder == rec else f"_{folder.name}")
+            summary[key] = run_commands("data", out, [(key, c1)], 1)[key]
+            cmds.append(c1)
         c2 = [PY, str(SCRIPTS / "build_shards.py"), "--input", str(rec), "--output", str(shards),
-              "--workers", str(p.workers), "--frame_size", str(p.frame_size), "--overwrite", "true"]
-        data = run_commands("data", out, [(f"{name}recordings", c1)], 1)[f"{name}recordings"]
+              "--workers", str(p.workers), "--frame_size", str(p.frame_size), "--overwrite", "true", *p.shards_extra]
         built = run_commands("data", out, [(f"{name}shards", c2)], 1)[f"{name}shards"]
-        cmds += [c1, c2]
-        summary[f"{name}recordings"] = data
+        cmds.append(c2)
         summary[f"{name}shards"] = {k: built.get(k) for k in ("events", "segments_per_split", "events_per_group")}
     return cmds, summary
 

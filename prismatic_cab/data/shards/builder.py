@@ -4,7 +4,9 @@ Pass 1 scans every recording's jsonl (validation, counters) in parallel; events 
 once over all of them (so sessions can be stitched); pass 2 decodes video and writes shards in
 parallel, one shard per group of recordings. A shard counts as finished only when its tar and its
 index both carry final names, so a rerun keeps finished shards and redoes the rest; the manifest
-is rewritten from the shard indexes at the end. Bad recordings are skipped with a reason naming
+is rewritten from the shard indexes at the end. With ``crop.negatives_per_recording`` N > 0 (issue 18's
+flag) a recording with no event of any built task also yields N whole-recording "no event" segments (t* null),
+for N of the built tasks chosen by a hash of (recording, task). Bad recordings are skipped with a reason naming
 the file (``--strict`` fails fast instead).
 
 A rerun only resumes what it started: ``build.json`` records the settings *and* the inputs
@@ -29,7 +31,7 @@ from tqdm import tqdm
 
 from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.conf.data import BuildShardsConfig
-from prismatic_cab.data.crops import event_crop
+from prismatic_cab.data.crops import Crop, event_crop, negative_crop
 from prismatic_cab.data.events import Event, resolve_events
 from prismatic_cab.data.shards.format import ShardWriter, encode_jpegs
 from prismatic_cab.data.shards.scan import find_recordings, recording_paths, scan_recording
@@ -136,9 +138,10 @@ def _write_job(args):
     writer = ShardWriter(Path(out) / shard_name)
     skipped, tokenizer = [], ActionTokenizer()
     try:
-        for recording, split, events in jobs:
+        for recording, split, events, negatives in jobs:
             try:
-                samples = _recording_samples(Path(root), recording, split, [Event(**e) for e in events], cfg, tokenizer)
+                samples = _recording_samples(Path(root), recording, split, [Event(**e) for e in events], negatives,
+                                             cfg, tokenizer)
                 for sample in samples:  # only once the whole recording decoded cleanly
                     writer.add(*sample)
             except RecordingError as err:
@@ -152,28 +155,42 @@ def _write_job(args):
     return shard_name
 
 
-def _recording_samples(root: Path, recording: str, split: str, events: list[Event], cfg: BuildShardsConfig,
-                       tokenizer: ActionTokenizer) -> list[tuple[str, dict, bytes, np.ndarray]]:
+def negative_tasks(recordings: list[str], with_events: set[str], task_ids: list[str], per_recording: int
+                   ) -> dict[str, list[str]]:
+    """Recording -> the tasks of its "no event" segments: for each recording without any event, the first
+    ``per_recording`` built tasks in the order of a hash of (recording, task) (deterministic, no RNG state)."""
+    if per_recording == 0:
+        return {}
+    def rank(recording: str, task: str) -> bytes:
+        return hashlib.blake2b(f"{recording}|{task}".encode(), digest_size=8).digest()
+    return {r: sorted(task_ids, key=lambda t: rank(r, t))[:per_recording] for r in recordings if r not in with_events}
+
+
+def _recording_samples(root: Path, recording: str, split: str, events: list[Event], negatives: list[str],
+                       cfg: BuildShardsConfig, tokenizer: ActionTokenizer) -> list[tuple[str, dict, bytes, np.ndarray]]:
     jsonl_path, mp4_path = recording_paths(root, recording)
     lines = read_jsonl(jsonl_path)
     actions = jsonl_to_actions(lines, jsonl_path)
     buttons, mice = tokenizer.encode_batch(actions.keys, actions.camera)
-    crops = [(e, event_crop(e.t_star, len(lines), cfg.crop)) for e in events]
-    crops = [(e, c) for e, c in crops if c is not None]
+    crops: list[tuple[str, int | None, Crop | None]] = [(e.task, e.t_star, event_crop(e.t_star, len(lines), cfg.crop))
+                                                        for e in events]
+    crops += [(task, None, negative_crop(len(lines))) for task in negatives]
+    crops = [(task, t_star, c) for task, t_star, c in crops if c is not None]
     if not crops:
         return []
     samples = []
-    frames = decode_frames(mp4_path, cfg.frame_size, limit=max(c.stop for _, c in crops),
+    frames = decode_frames(mp4_path, cfg.frame_size, limit=max(c.stop for _, _, c in crops),
                            gui_open=actions.gui_open, cursor_xy=actions.cursor_xy)
-    for event, crop in crops:
+    for task, t_star, crop in crops:
         if len(frames) < crop.stop:
             raise RecordingError(mp4_path, f"video ended at frame {len(frames)}, segment needs {crop.stop}")
         blob, offsets = encode_jpegs(frames[crop.start:crop.stop], cfg.jpeg_quality)
         table = np.stack([buttons[crop.start:crop.stop], mice[crop.start:crop.stop],
                           actions.is_null[crop.start:crop.stop].astype(np.int64)], 1)
-        key = hashlib.blake2b(f"{recording}|{event.task}|{event.t_star}".encode(), digest_size=10).hexdigest()
-        meta = {"recording": recording, "task": event.task, "group": get_task(event.task).group,
-                "t_star": event.t_star, "start": crop.start, "stop": crop.stop, "decision_lo": crop.decision_lo,
+        key_t = "none" if t_star is None else t_star
+        key = hashlib.blake2b(f"{recording}|{task}|{key_t}".encode(), digest_size=10).hexdigest()
+        meta = {"recording": recording, "task": task, "group": get_task(task).group,
+                "t_star": t_star, "start": crop.start, "stop": crop.stop, "decision_lo": crop.decision_lo,
                 "decision_hi": crop.decision_hi, "split": split, "frame_offsets": offsets,
                 "null_decisions": [int(t) for t in range(crop.decision_lo, crop.decision_hi + 1) if actions.is_null[t]]}
         samples.append((key, meta, blob, table))
@@ -215,16 +232,18 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
         for e in events:
             by_recording.setdefault(e.recording, []).append(asdict(e))
         splits = {s.recording: split_of(s.recording, cfg) for s in scans}
-        with_events = sorted(by_recording)
-        groups = [with_events[i:i + cfg.recordings_per_shard] for i in range(0, len(with_events),
-                                                                              cfg.recordings_per_shard)]
+        negatives = negative_tasks([s.recording for s in scans], set(by_recording), [t.task_id for t in tasks],
+                                   cfg.crop.negatives_per_recording)
+        with_segments = sorted(set(by_recording) | set(negatives))
+        groups = [with_segments[i:i + cfg.recordings_per_shard] for i in range(0, len(with_segments),
+                                                                               cfg.recordings_per_shard)]
         cfg_dict = {**asdict(cfg), "crop": asdict(cfg.crop)}
         pending = []
         for i, group in enumerate(groups):
             name = f"shard-{i:06d}.tar"
             if not ((out / name).exists() and (out / name).with_suffix(".index.json").exists()):
-                pending.append((str(root), str(out), name, [(r, splits[r], by_recording[r]) for r in group],
-                                cfg_dict, cfg.strict))
+                jobs = [(r, splits[r], by_recording.get(r, []), negatives.get(r, [])) for r in group]
+                pending.append((str(root), str(out), name, jobs, cfg_dict, cfg.strict))
         for _ in tqdm(_imap(pool, _write_job, pending), total=len(pending), desc="shards", disable=not progress):
             pass
     finally:
@@ -237,7 +256,7 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
 
 
 def _manifest(out: Path, shard_names: list[str], skipped: list[dict], splits: dict[str, str], settings: dict) -> dict:
-    events, shards, per_task, per_group, per_split = [], [], Counter(), Counter(), Counter()
+    events, shards, per_task, per_group, per_split, no_event = [], [], Counter(), Counter(), Counter(), Counter()
     skipped = list(skipped)
     for name in shard_names:
         index = json.loads((out / name).with_suffix(".index.json").read_text())
@@ -246,10 +265,13 @@ def _manifest(out: Path, shard_names: list[str], skipped: list[dict], splits: di
                        "segments": len(index["samples"])})
         for sample in index["samples"]:
             m = sample["meta"]
+            per_split[m["split"]] += 1
+            if m["t_star"] is None:
+                no_event[m["task"]] += 1
+                continue
             events.append({"recording": m["recording"], "task": m["task"], "t_star": m["t_star"]})
             per_task[m["task"]] += 1
             per_group[m["group"]] += 1
-            per_split[m["split"]] += 1
     bad = {s["recording"] for s in skipped}
     return {
         "version": MANIFEST_VERSION,
@@ -260,6 +282,7 @@ def _manifest(out: Path, shard_names: list[str], skipped: list[dict], splits: di
         "counts": {"events_per_task": dict(sorted(per_task.items())),
                    "events_per_group": dict(sorted(per_group.items())),
                    "segments_per_split": dict(sorted(per_split.items())),
+                   "no_event_segments_per_task": dict(sorted(no_event.items())),
                    "recordings": len(splits) - len(bad & set(splits)),
                    "skipped": len(skipped)},
         "shards": shards,

@@ -227,7 +227,7 @@ def test_no_event_segments_cover_eventless_recordings_and_label_every_step_no_ev
         assert (m["start"], m["stop"], m["decision_lo"], m["decision_hi"]) == (0, 40 + int(m["recording"][-1]), 0,
                                                                                m["stop"] - 1)
     seen = 0
-    for i, (s, t) in enumerate(ds.examples):
+    for i, (s, _t) in enumerate(ds.examples):
         if ds.segments[s]["meta"]["t_star"] is None:
             item = ds[i]
             assert (item["event_offset"] == NO_EVENT).all() and (item["bpt_ids"] == vocab.ow_id).all()

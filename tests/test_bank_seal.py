@@ -22,8 +22,8 @@ import pytest
 from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.vpt import writer as writer_module
-from prismatic_cab.eval.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_episode
-from prismatic_cab.eval.bank_builder import build_bank
+from prismatic_cab.eval.detection.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_episode
+from prismatic_cab.eval.detection.bank_builder import build_bank
 from prismatic_cab.util.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,9 +18,9 @@ import pytest
 from conftest import tiny_config
 from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
-from prismatic_cab.eval import e1_exports
-from prismatic_cab.eval.bank_builder import build_bank
-from prismatic_cab.eval.scores_io import ScoreRecord, write_scores
+from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+from prismatic_cab.eval.detection import e1_exports
+from prismatic_cab.eval.detection.bank_builder import build_bank
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,10 +14,10 @@ from eval_fixtures import make_export
 
 from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.data.preprocess import FramePreprocessing
-from prismatic_cab.eval.bank import BANK_FILE, EPISODE_FIELDS, Bank, BankError, read_episode
-from prismatic_cab.eval.bank_builder import build_bank, index_recordings, plan_bank
-from prismatic_cab.eval.e2 import plan_episodes
-from prismatic_cab.eval.policy import EvalPolicy
+from prismatic_cab.eval.closed_loop.e2 import plan_episodes
+from prismatic_cab.eval.detection.bank import BANK_FILE, EPISODE_FIELDS, Bank, BankError, read_episode
+from prismatic_cab.eval.detection.bank_builder import build_bank, index_recordings, plan_bank
+from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import SEED_RANGES, check_seed
 
 TASKS = ["craft:oak_planks", "mine:dirt"]  # the 0.3-noise expert gets events (and one miss) within 60 steps
@@ -34,7 +34,7 @@ def _demo_seeds(monkeypatch, tmp_path, base_seed: int, episodes: int) -> set[int
 
     seen = set()
 
-    def fake_record(task, seed, out, name):
+    def fake_record(task, seed, out, name, full_horizon=False):
         seen.add(seed)
         return {"recording": name, "task": task, "success": False, "t_star": None, "steps": 0, "events": []}
 
@@ -214,7 +214,7 @@ def test_bank_load_refuses_missing_file_missing_field_and_duplicates(tmp_path):
 def test_banks_of_one_split_with_other_base_seeds_never_share_a_recording_name():
     """Two dev banks (the study's selection banks, seeds 1 and 2, beside its dev bank, seed 0) must be
     usable as dev and held-out dev of one E1 run, which refuses shared episode ids."""
-    from prismatic_cab.eval.bank_builder import plan_bank
+    from prismatic_cab.eval.detection.bank_builder import plan_bank
 
     plans = {s: plan_bank("dev", ["mine:oak_log", "craft:stick"], 3, ["expert:0.1"], seed=s) for s in (0, 1, 2)}
     names = {s: {j["recording"] for j in plan} for s, plan in plans.items()}

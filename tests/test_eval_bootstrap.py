@@ -7,14 +7,14 @@ import time
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.bootstrap import (
+from prismatic_cab.eval.core.bootstrap import (
     bootstrap_e1,
     e1_metric_arrays,
     format_pm,
     percentile_ci,
     replicate_weights,
 )
-from prismatic_cab.eval.metrics import E1Indicators, e1_summary, r_worst
+from prismatic_cab.eval.core.metrics import E1Indicators, e1_summary, r_worst
 
 
 def test_weights_keep_every_task_count_fixed_and_stay_inside_the_task():
@@ -126,7 +126,7 @@ def test_ci_helpers():
 
 
 # ------------------------------------------------------------------------------ E2 summary
-from prismatic_cab.eval.e2_metrics import summarize_e2  # noqa: E402
+from prismatic_cab.eval.closed_loop.e2_metrics import summarize_e2  # noqa: E402
 
 
 def e2_records(export, switching, rng, n=30, p_first=0.8, p_second=0.5, jitter=10):

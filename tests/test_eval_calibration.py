@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.calibration import (
+from prismatic_cab.eval.core.calibration import (
     DEFAULT_L_GRID,
     CalibrationEntry,
     CalibrationFile,
@@ -15,8 +15,8 @@ from prismatic_cab.eval.calibration import (
     selection_order,
     validate_L_grid,
 )
-from prismatic_cab.eval.metrics import e1_summary, indicators_from_triggers
-from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers
+from prismatic_cab.eval.core.metrics import e1_summary, indicators_from_triggers
+from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers
 
 
 def spike(T, at, value):
@@ -185,7 +185,7 @@ def test_corrupt_calibration_files_name_the_field(tmp_path):
 
 
 # ------------------------------------------------------------------------------ score files
-from prismatic_cab.eval.scores_io import (  # noqa: E402
+from prismatic_cab.eval.core.scores_io import (  # noqa: E402
     ScoreFileError,
     ScoreRecord,
     append_scores,
@@ -235,7 +235,7 @@ def test_score_file_errors_name_file_and_line(tmp_path, bad, expect):
 
 
 # ------------------------------------------------------------------------------ E1 end to end
-from prismatic_cab.eval.e1 import evaluate_e1, method_defaults, run_e1  # noqa: E402
+from prismatic_cab.eval.core.e1 import evaluate_e1, method_defaults, run_e1  # noqa: E402
 
 
 def synthetic_records(split, n_per_task=6, seed=0):
@@ -316,7 +316,7 @@ def test_method_defaults_from_names():
 
 
 # ------------------------------------------------------------------------------ learnable readout
-from prismatic_cab.eval.learnable_readout import LearnableReadout, fit, window_labels  # noqa: E402
+from prismatic_cab.eval.core.learnable_readout import LearnableReadout, fit, window_labels  # noqa: E402
 
 
 def posterior_bank(seed, n=24, T=90, V=20):

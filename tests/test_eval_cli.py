@@ -19,10 +19,10 @@ from conftest import tiny_config
 from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
 from prismatic_cab.conf import BPTCompletionConfig, ModelConfig
-from prismatic_cab.eval.bank_builder import build_bank
-from prismatic_cab.eval.calibration import CalibrationEntry, CalibrationFile
-from prismatic_cab.eval.scores_io import ScoreRecord, write_scores
-from prismatic_cab.eval.switching import SwitchRule
+from prismatic_cab.eval.core.calibration import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+from prismatic_cab.eval.core.switching import SwitchRule
+from prismatic_cab.eval.detection.bank_builder import build_bank
 from prismatic_cab.util.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -246,16 +246,16 @@ def test_evaluation_never_imports_training_code(tmp_path):
 import importlib, importlib.util, pkgutil, sys
 import numpy as np
 import prismatic_cab.eval as pkg
-for m in pkgutil.iter_modules(pkg.__path__):
-    importlib.import_module(f"prismatic_cab.eval.{{m.name}}")
+for m in pkgutil.walk_packages(pkg.__path__, "prismatic_cab.eval."):
+    importlib.import_module(m.name)
 for script in ("evaluate", "build_bank"):
     spec = importlib.util.spec_from_file_location(script, "{ROOT}/vla_scripts/" + script + ".py")
     sys.modules[script] = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(sys.modules[script])
 # and what a run does at load and inference time (lazy imports included)
-from prismatic_cab.eval.bank import BankEpisode, EpisodeData
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.scoring import score_episodes
+from prismatic_cab.eval.detection.bank import BankEpisode, EpisodeData
+from prismatic_cab.eval.exported.policy import EvalPolicy
+from prismatic_cab.eval.detection.scoring import score_episodes
 p = EvalPolicy.load("{export}")
 T = 5
 d = EpisodeData(BankEpisode("e", "mine:dirt", "Dig.", None, "x", None, T), np.zeros((T, 224, 224, 3), np.uint8),

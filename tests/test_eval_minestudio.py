@@ -7,7 +7,7 @@ import importlib.util
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.minestudio_env import MineStudioEnv, task_callbacks_spec, to_minestudio_action
+from prismatic_cab.eval.closed_loop.minestudio_env import MineStudioEnv, task_callbacks_spec, to_minestudio_action
 
 
 def test_composite_initial_conditions_and_actions():

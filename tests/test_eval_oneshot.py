@@ -12,14 +12,14 @@ import json
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.calibration import CalibrationFile, calibrate
-from prismatic_cab.eval.config import EvaluateConfig
-from prismatic_cab.eval.e1 import evaluate_e1, run_e1
-from prismatic_cab.eval.entrypoint import run_evaluation
-from prismatic_cab.eval.metrics import DELTA, always_fire_f1, e1_from_counts, oneshot_indicators, oneshot_summary
-from prismatic_cab.eval.scores_io import ScoreRecord, write_scores
-from prismatic_cab.eval.step_ranking import PooledSteps, step_metrics, window_labels
-from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers
+from prismatic_cab.eval.app.config import EvaluateConfig
+from prismatic_cab.eval.app.entrypoint import run_evaluation
+from prismatic_cab.eval.core.calibration import CalibrationFile, calibrate
+from prismatic_cab.eval.core.e1 import evaluate_e1, run_e1
+from prismatic_cab.eval.core.metrics import DELTA, always_fire_f1, e1_from_counts, oneshot_indicators, oneshot_summary
+from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+from prismatic_cab.eval.core.step_ranking import PooledSteps, step_metrics, window_labels
+from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers
 
 T = 200
 

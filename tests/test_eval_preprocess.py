@@ -7,7 +7,7 @@ import numpy as np
 from prismatic_cab.data.preprocess import FramePreprocessing, rgb_to_yuv420
 from prismatic_cab.data.vpt.video import decode_frames
 from prismatic_cab.data.vpt.writer import RecordingWriter
-from prismatic_cab.eval.envs import TestbedEnv
+from prismatic_cab.eval.closed_loop.envs import TestbedEnv
 from prismatic_cab.sim.experts import make_expert
 
 

@@ -9,14 +9,14 @@ from conftest import tiny_config
 from eval_fixtures import make_export
 
 from prismatic_cab.conf import BPTCompletionConfig, ModelConfig
-from prismatic_cab.eval import e2 as e2_module
-from prismatic_cab.eval import envs as eval_envs
-from prismatic_cab.eval.calibration import CalibrationEntry, CalibrationFile
-from prismatic_cab.eval.e2 import EPISODES_FILE, run_e2
-from prismatic_cab.eval.envs import instruction_of
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
-from prismatic_cab.eval.switching import SwitchRule
+from prismatic_cab.eval.closed_loop import e2 as e2_module
+from prismatic_cab.eval.closed_loop import envs as eval_envs
+from prismatic_cab.eval.closed_loop.e2 import EPISODES_FILE, run_e2
+from prismatic_cab.eval.closed_loop.envs import instruction_of
+from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, run_episodes
+from prismatic_cab.eval.core.calibration import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.switching import SwitchRule
+from prismatic_cab.eval.exported.policy import EvalPolicy
 
 COMPOSITE = ("mine:oak_log", "craft:crafting_table")
 SINGLE = ("mine:dirt",)

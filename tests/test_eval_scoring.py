@@ -19,10 +19,10 @@ from conftest import tiny_config
 from eval_fixtures import make_export
 
 from prismatic_cab.completion.targets import NO_EVENT
-from prismatic_cab.eval.bank import BankEpisode, EpisodeData
-from prismatic_cab.eval.envs import instruction_of
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.scoring import score_episodes
+from prismatic_cab.eval.closed_loop.envs import instruction_of
+from prismatic_cab.eval.detection.bank import BankEpisode, EpisodeData
+from prismatic_cab.eval.detection.scoring import score_episodes
+from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.models.batch import PolicyBatch
 
 TASKS = ("mine:oak_log", "craft:crafting_table", "combat:cow")

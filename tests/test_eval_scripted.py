@@ -12,12 +12,12 @@ import pytest
 from conftest import tiny_config
 from eval_fixtures import make_export
 
-from prismatic_cab.eval.config import EvaluateConfig
-from prismatic_cab.eval.e2 import run_e2
-from prismatic_cab.eval.envs import TestbedEnv
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
-from prismatic_cab.eval.switching import SwitchRule
+from prismatic_cab.eval.app.config import EvaluateConfig
+from prismatic_cab.eval.closed_loop.e2 import run_e2
+from prismatic_cab.eval.closed_loop.envs import TestbedEnv
+from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, run_episodes
+from prismatic_cab.eval.core.switching import SwitchRule
+from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.experts import make_expert
 
 COMPOSITE = ("mine:oak_log", "craft:crafting_table")
@@ -112,8 +112,8 @@ def test_config_refuses_scripted_control_off_the_testbed():
 def test_e2_times_switches_against_the_offline_t_star_of_a_switching_off_reference(export, tmp_path, monkeypatch):
     """The paper's t* is *offline*: a switch before sub-task 1 is done must count as Premature even when the
     closed-loop episode then never completes sub-task 1 (a closed-loop t* would drop exactly that episode)."""
-    from prismatic_cab.eval import e2 as e2_module
-    from prismatic_cab.eval.e2_metrics import summarize_e2
+    from prismatic_cab.eval.closed_loop import e2 as e2_module
+    from prismatic_cab.eval.closed_loop.e2_metrics import summarize_e2
     from prismatic_cab.sim.seeds import episode_seed
 
     tasks, horizon = ("combat:cow", "smelt:cooked_beef"), 200
@@ -144,7 +144,7 @@ def test_e2_times_switches_against_the_offline_t_star_of_a_switching_off_referen
 def test_a_results_folder_refuses_other_weights_under_the_same_name_naming_the_file(export, tmp_path):
     """Episodes and switching-OFF references of an export name pin its weights: a retrained export under
     that name is refused (not mixed in), naming the file that holds the older episodes."""
-    from prismatic_cab.eval import e2 as e2_module
+    from prismatic_cab.eval.closed_loop import e2 as e2_module
 
     kw = {"calibration": None, "switching": ["fs"], "tasks": ["+".join(COMPOSITE)], "episodes_per_task": 1,
           "horizon": 8, "videos_per_task": 0, "control": "scripted"}

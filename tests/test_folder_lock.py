@@ -22,8 +22,8 @@ import pytest
 from conftest import tiny_config
 from eval_fixtures import make_export
 
-from prismatic_cab.eval.bank_builder import build_bank, index_recordings, seal_bank
-from prismatic_cab.eval.e2 import run_e2
+from prismatic_cab.eval.closed_loop.e2 import run_e2
+from prismatic_cab.eval.detection.bank_builder import build_bank, index_recordings, seal_bank
 from prismatic_cab.training.run_dir import RunDirError, RunDirLock
 from prismatic_cab.util.folder_lock import LOCK_NAME, FolderInUseError, FolderLock, hold_output_folder
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.switching import Switcher, SwitchRule, aggregate, first_trigger, triggers
+from prismatic_cab.eval.core.switching import Switcher, SwitchRule, aggregate, first_trigger, triggers
 
 
 def direct_sums(s, L):

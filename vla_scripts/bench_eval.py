@@ -55,8 +55,8 @@ def _tiny_exports(root: Path) -> list[str]:
 
 
 def bench_bootstrap(replicates: int, episodes: int) -> dict:
-    from prismatic_cab.eval.bootstrap import bootstrap_e1
-    from prismatic_cab.eval.metrics import E1Indicators
+    from prismatic_cab.eval.core.bootstrap import bootstrap_e1
+    from prismatic_cab.eval.core.metrics import E1Indicators
 
     rng = np.random.default_rng(0)
     tasks = np.array([f"{g}:t{i}" for g in ("craft", "combat", "mine", "smelt") for i in range(8)])
@@ -76,12 +76,12 @@ def bench_bootstrap(replicates: int, episodes: int) -> dict:
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(BenchEvalConfig, argv)
     from prismatic_cab.data.tasks import get_task  # noqa: F401  (registry import before timing)
-    from prismatic_cab.eval.bank import Bank
-    from prismatic_cab.eval.bank_builder import build_bank
-    from prismatic_cab.eval.envs import TestbedEnv
-    from prismatic_cab.eval.policy import EvalPolicy
-    from prismatic_cab.eval.rollout import EpisodeSpec, run_episodes
-    from prismatic_cab.eval.scoring import score_bank
+    from prismatic_cab.eval.closed_loop.envs import TestbedEnv
+    from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, run_episodes
+    from prismatic_cab.eval.detection.bank import Bank
+    from prismatic_cab.eval.detection.bank_builder import build_bank
+    from prismatic_cab.eval.detection.scoring import score_bank
+    from prismatic_cab.eval.exported.policy import EvalPolicy
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_eval_"))
     exports = [cfg.export] if cfg.export else _tiny_exports(tmp)

@@ -56,17 +56,17 @@ class BuildBankConfig:
 def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(BuildBankConfig, argv)
     if cfg.seal:
-        from prismatic_cab.eval.bank_builder import seal_bank
+        from prismatic_cab.eval.detection.bank_builder import seal_bank
 
         summary = seal_bank(cfg.out)
     elif cfg.index_recordings:
-        from prismatic_cab.eval.bank_builder import index_recordings
+        from prismatic_cab.eval.detection.bank_builder import index_recordings
 
         require(bool(cfg.tasks), "tasks", "the tasks whose events to index", cfg.tasks)
         summary = index_recordings(cfg.out, cfg.split, cfg.tasks)
     else:
         from prismatic_cab.data.tasks import TASKS
-        from prismatic_cab.eval.bank_builder import build_bank
+        from prismatic_cab.eval.detection.bank_builder import build_bank
 
         tasks = cfg.tasks or sorted(t for t, task in TASKS.items() if task.single)
         summary = build_bank(cfg.out, cfg.split, tasks, cfg.episodes_per_task, cfg.behaviour, seed=cfg.seed,

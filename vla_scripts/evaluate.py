@@ -22,8 +22,8 @@ import sys
 from collections.abc import Sequence
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.eval.config import EvaluateConfig
-from prismatic_cab.eval.entrypoint import run_evaluation
+from prismatic_cab.eval.app.config import EvaluateConfig
+from prismatic_cab.eval.app.entrypoint import run_evaluation
 from prismatic_cab.util.cli import run_cli
 
 

@@ -24,9 +24,10 @@ import sys
 import time
 from pathlib import Path
 
+from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study import learn, pipeline
 from prismatic_cab.study import stages as study_stages
-from prismatic_cab.study.presets import E1_READOUTS, METHODS, PRESETS, get_preset, same_study
+from prismatic_cab.study.presets import METHODS, PRESETS, get_preset, same_study
 from prismatic_cab.study.report import publish, write_report
 
 
@@ -51,7 +52,7 @@ def main(argv: list[str]) -> dict:
     command = " ".join([Path(sys.executable).name, "vla_scripts/run_study.py", *argv])
     commit = git_commit()
     config = {"preset": preset.to_json(), "out": str(out), "command": command, "git_commit": commit,
-              "python": sys.executable, "methods": list(METHODS), "e1_readouts": list(E1_READOUTS),
+              "python": sys.executable, "methods": list(METHODS), "e1_readouts": list(BPT_READOUTS),
               "bank_behaviour": study_stages.behaviours(out, preset),
               "stages": [*(s.name for s in pipeline.stages_for(preset)), "report"]}
     config_path = out / "study_config.json"

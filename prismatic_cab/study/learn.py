@@ -46,8 +46,8 @@ def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
 
 def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict:
     """Paired bootstrap of ``method_row`` minus the constant control on the test bank (frozen dev rules)."""
-    from prismatic_cab.eval.e1 import evaluate_e1
-    from prismatic_cab.eval.scores_io import read_scores
+    from prismatic_cab.eval.core.e1 import evaluate_e1
+    from prismatic_cab.eval.core.scores_io import read_scores
 
     test = [r for r in read_scores(ctrl / "scores_test.jsonl") if r.method in (method_row, "control/constant")]
     res = evaluate_e1(test, ctrl / "eval" / "calibration.json", bootstrap=bootstrap, seed=0,

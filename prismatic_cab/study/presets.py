@@ -36,7 +36,6 @@ from dataclasses import asdict, dataclass, replace
 
 METHODS = ("binary", "hazard", "progress", "signed_distance", "cab_when", "cab")
 BPT_METHODS = ("cab_when", "cab")
-E1_READOUTS = ("full", "before", "after", "constant", "learnable")
 
 
 @dataclass(frozen=True)

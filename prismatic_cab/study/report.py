@@ -13,7 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS
+from prismatic_cab.eval.core.switching import BPT_READOUTS
+from prismatic_cab.study.presets import BPT_METHODS, METHODS
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
 
@@ -318,7 +319,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
                  f" | {_num(test.get('step_ap'), 3)} | {status.get(k, {}).get('status', 'n/a')} |")
     L += ["", "## Readout ablation (the `cab` export)", "", "| readout | F1 | False Completion | R_worst |",
           "|---|---|---|---|"]
-    for r in E1_READOUTS:
+    for r in BPT_READOUTS:
         k = method_key(e1, "cab", r)
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
                  f"{_ci(*_metric(e1, k, 'r_worst'))} |")

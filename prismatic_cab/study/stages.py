@@ -11,7 +11,8 @@ import json
 import random
 from pathlib import Path
 
-from prismatic_cab.study.presets import BPT_METHODS, E1_READOUTS, METHODS, SWEEP_METHOD, StudyPreset
+from prismatic_cab.eval.core.switching import BPT_READOUTS
+from prismatic_cab.study.presets import BPT_METHODS, METHODS, SWEEP_METHOD, StudyPreset
 from prismatic_cab.study.runner import CONFIGS, PY, SCRIPTS, THREADS, StageError, listing, run_commands
 from prismatic_cab.util.io import atomic_write_text
 
@@ -171,7 +172,7 @@ def stage_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     cmd = [PY, str(SCRIPTS / "evaluate.py"), "--mode", "e1", "--dev_bank", str(out / "banks" / "dev"),
            "--test_bank", str(out / "banks" / "test"),
            "--exports", listing(str(out / "exports" / m) for m in METHODS), "--names", listing(METHODS),
-           "--readouts", listing(E1_READOUTS), "--bootstrap", str(p.bootstrap), "--out", str(out / "e1"),
+           "--readouts", listing(BPT_READOUTS), "--bootstrap", str(p.bootstrap), "--out", str(out / "e1"),
            "--recalibrate", "true", *THREADS]
     res = run_commands("e1", out, [("e1", cmd)], 1)["e1"]
     return [cmd], {"table": str(out / "e1" / "table.md"), "f1": res.get("methods"), "speed": res.get("speed")}
@@ -278,9 +279,9 @@ def pick_audit_episodes(scores_path: Path, calibration_path: Path, method: str) 
     success: the first Complete(t) lands within Delta of t*; false trigger: it fires in a no-event
     episode or before t* - Delta; late trigger: it fires after t* + Delta (else: an event it misses).
     """
-    from prismatic_cab.eval.calibration import CalibrationFile
-    from prismatic_cab.eval.scores_io import read_scores
-    from prismatic_cab.eval.switching import first_trigger
+    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.core.scores_io import read_scores
+    from prismatic_cab.eval.core.switching import first_trigger
 
     calib = CalibrationFile.load(calibration_path)
     rule, delta = calib.entry(method).rule, calib.delta

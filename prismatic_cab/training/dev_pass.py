@@ -40,7 +40,7 @@ from prismatic_cab.util.ranking import auroc
 
 #: keeps the dev-example draw apart from every other (seed, ...)-keyed draw
 DEV_STREAM = 0xDE7
-#: the E1 tolerance window (``eval.metrics.DELTA``; training may not import evaluation)
+#: the E1 tolerance window (``eval.core.metrics.DELTA``; training may not import evaluation)
 WINDOW_DELTA = 20
 PHASES = ("before", "hit", "after", "ow")
 

@@ -1,7 +1,7 @@
 """AUROC and average precision of a ranking from cumulative counts at its distinct score values (numpy only).
 
 Why one low-level module: the trainer's held-out curves (``training/dev_pass.py``) and the evaluation's
-step metrics (``eval/step_ranking.py``) must report the same AUROC for the same scores, and training
+step metrics (``eval/core/step_ranking.py``) must report the same AUROC for the same scores, and training
 may not import evaluation. Inputs are the cumulative positive / negative weights at the end of each run
 of tied scores, in decreasing score order, for R weightings at once: shape (R, G).
 - AUROC = P(s_pos > s_neg) + 1/2 P(s_pos = s_neg) (Mann-Whitney; ties count half).

@@ -33,7 +33,7 @@ from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.data.preprocess import FramePreprocessing, jpeg_roundtrip
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.data.vpt import decode_frames, jsonl_to_actions, read_jsonl
-from prismatic_cab.eval.metrics import task_group
+from prismatic_cab.eval.core.metrics import task_group
 
 BANK_FILE = "bank.json"
 EPISODE_FIELDS = ("recording", "task", "instruction", "seed", "behaviour", "t_star", "length")  # bank.json, per episode

@@ -19,7 +19,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from prismatic_cab.eval.config import EvaluateConfig
+from prismatic_cab.eval.app.config import EvaluateConfig
 from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
@@ -47,9 +47,9 @@ def run_evaluation(cfg: EvaluateConfig) -> dict:
 def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     """Every check first (frozen file or --recalibrate, criterion, rules, episodes, weights), then scoring and
     E1 in memory, and only then the folder's files (``calibration.json`` last): a refused run writes nothing."""
-    from prismatic_cab.eval.calibration import CalibrationFile
-    from prismatic_cab.eval.e1 import calibrate_and_evaluate, check_calibration_free, evaluate_e1, write_e1
-    from prismatic_cab.eval.scores_io import write_scores
+    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.core.e1 import calibrate_and_evaluate, check_calibration_free, evaluate_e1, write_e1
+    from prismatic_cab.eval.core.scores_io import write_scores
 
     frozen = CalibrationFile.load(cfg.calibration) if cfg.calibration else None
     if frozen is not None:
@@ -61,7 +61,7 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
             raise ValueError(f"{err} (or --recalibrate true)") from None
     method_info, speeds, scored = None, {}, None
     if cfg.exports:
-        from prismatic_cab.eval.e1_exports import score_exports
+        from prismatic_cab.eval.detection.e1_exports import score_exports
 
         scored = score_exports(cfg.exports, cfg.dev_bank or None, cfg.test_bank, names=cfg.names or None,
                                readouts=tuple(cfg.readouts), stride=cfg.stride, greedy=cfg.greedy, seed=cfg.seed,
@@ -92,8 +92,8 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
 
 
 def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
-    from prismatic_cab.eval.e2 import run_e2
-    from prismatic_cab.eval.e2_metrics import summarize_e2
+    from prismatic_cab.eval.closed_loop.e2 import run_e2
+    from prismatic_cab.eval.closed_loop.e2_metrics import summarize_e2
 
     records, speeds = run_e2(cfg.exports, out, calibration=cfg.calibration or None, switching=cfg.switching,
                              tasks=cfg.task_spec(), episodes_per_task=cfg.episodes_per_task,
@@ -111,11 +111,11 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
 
 
 def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
-    from prismatic_cab.eval import audit
-    from prismatic_cab.eval.bank import Bank
-    from prismatic_cab.eval.calibration import CalibrationFile
-    from prismatic_cab.eval.policy import EvalPolicy
-    from prismatic_cab.eval.scoring import score_bank
+    from prismatic_cab.eval.app import audit
+    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.detection.bank import Bank
+    from prismatic_cab.eval.detection.scoring import score_bank
+    from prismatic_cab.eval.exported.policy import EvalPolicy
 
     policy = EvalPolicy.load(cfg.export, cfg.names[0] if cfg.names else None)
     if not policy.is_bpt:

@@ -21,13 +21,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from prismatic_cab.eval.bank import Bank
-from prismatic_cab.eval.calibration import CalibrationFile
-from prismatic_cab.eval.learnable_readout import LearnableReadout
-from prismatic_cab.eval.learnable_readout import fit as fit_learnable
-from prismatic_cab.eval.policy import BPT_READOUTS, EvalPolicy
-from prismatic_cab.eval.scores_io import ScoreRecord
-from prismatic_cab.eval.scoring import score_bank
+from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.learnable_readout import LearnableReadout
+from prismatic_cab.eval.core.learnable_readout import fit as fit_learnable
+from prismatic_cab.eval.core.scores_io import ScoreRecord
+from prismatic_cab.eval.core.switching import BPT_READOUTS
+from prismatic_cab.eval.detection.bank import Bank
+from prismatic_cab.eval.detection.scoring import score_bank
+from prismatic_cab.eval.exported.policy import EvalPolicy
 
 
 @dataclass

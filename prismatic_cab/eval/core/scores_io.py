@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import GROUPS
+from prismatic_cab.eval.core.metrics import GROUPS
 from prismatic_cab.util.io import append_text, atomic_write_text
 
 FIELDS = ("method", "episode", "task", "t_star", "scores")

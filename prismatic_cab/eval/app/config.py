@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 import yaml
 
 from prismatic_cab.conf.validation import require, require_choice
-from prismatic_cab.eval.calibration import CRITERIA, DEFAULT_L_GRID
-from prismatic_cab.eval.policy import BPT_READOUTS
+from prismatic_cab.eval.core.calibration import CRITERIA, DEFAULT_L_GRID
+from prismatic_cab.eval.core.switching import BPT_READOUTS
 
 MODES = ("e1", "e2", "audit")
 

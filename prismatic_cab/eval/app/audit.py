@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from prismatic_cab.completion.bpt import BPTVocab  # noqa: E402
-from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers  # noqa: E402
+from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers  # noqa: E402
 from prismatic_cab.util.io import atomic_write_bytes, atomic_write_text  # noqa: E402
 
 

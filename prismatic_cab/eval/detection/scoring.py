@@ -33,8 +33,8 @@ import torch
 from tqdm import tqdm
 
 from prismatic_cab.completion.targets import NO_EVENT
-from prismatic_cab.eval.bank import Bank, BankEpisode, EpisodeData, read_episode
-from prismatic_cab.eval.policy import EvalPolicy
+from prismatic_cab.eval.detection.bank import Bank, BankEpisode, EpisodeData, read_episode
+from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.models.batch import PolicyBatch
 
 

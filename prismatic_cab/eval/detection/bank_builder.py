@@ -35,8 +35,8 @@ import numpy as np
 from tqdm import tqdm
 
 from prismatic_cab.data.tasks import get_task
-from prismatic_cab.eval.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_bank_json, sealed_bank_json
-from prismatic_cab.eval.envs import TestbedEnv, instruction_of
+from prismatic_cab.eval.closed_loop.envs import TestbedEnv, instruction_of
+from prismatic_cab.eval.detection.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_bank_json, sealed_bank_json
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json, disk_full, is_disk_full
@@ -105,7 +105,7 @@ def _expert_job(args) -> dict:
             env.step(expert())
         env.close()
     except BaseException:
-        from prismatic_cab.eval.rollout import drop_unpublished_recordings  # torch: only where it is needed
+        from prismatic_cab.eval.closed_loop.rollout import drop_unpublished_recordings  # torch: only where it is needed
 
         drop_unpublished_recordings([env])   # never fails again (a full disk fails the writer's abort too)
         raise
@@ -116,8 +116,8 @@ def _expert_job(args) -> dict:
 
 def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, horizon: int | None,
                  progress: bool) -> None:
-    from prismatic_cab.eval.policy import EvalPolicy
-    from prismatic_cab.eval.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
+    from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
+    from prismatic_cab.eval.exported.policy import EvalPolicy
 
     policy = EvalPolicy.load(export)
     by_key = {j["recording"]: j for j in jobs}

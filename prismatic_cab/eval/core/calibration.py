@@ -70,8 +70,8 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import DELTA, e1_from_counts, indicators_from_triggers, nan_to_none, window_bounds
-from prismatic_cab.eval.switching import SwitchRule, aggregate, triggers
+from prismatic_cab.eval.core.metrics import DELTA, e1_from_counts, indicators_from_triggers, nan_to_none, window_bounds
+from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers
 from prismatic_cab.util.io import atomic_write_json
 
 DEFAULT_L_GRID: tuple[int, ...] = (1, 2, 4, 8, 12, 16, 24, 32, 40)

@@ -40,9 +40,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from prismatic_cab.eval.envs import EvalEnv, Frame, TestbedEnv, instruction_of
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.switching import Switcher, SwitchRule
+from prismatic_cab.eval.closed_loop.envs import EvalEnv, Frame, TestbedEnv, instruction_of
+from prismatic_cab.eval.core.switching import Switcher, SwitchRule
+from prismatic_cab.eval.exported.policy import EvalPolicy
 
 SWITCHING_MODES = ("off", "fs", "cd")
 

@@ -11,7 +11,7 @@ Per-step scores s_t (computed by the caller from each method's own head; these m
 - CaB, fixed kernels: s_t = sum_y w_y p_t(y) with w = ``BPTVocab(K).weights(kernel)``,
   kernel in full / before / after / constant (triangular max(0, K - |centre(y)|), its one-sided
   halves, and 1[y != OW]). ``learnable``: s_t = sigmoid(MLP(p_t)) from
-  ``prismatic_cab.eval.learnable_readout`` (fit on dev only, frozen for test).
+  ``prismatic_cab.eval.core.learnable_readout`` (fit on dev only, frozen for test).
 - binary: s_t = sigmoid(done logit) = p_t(done). The "dwell rule" is this same L-step sum:
   S_t >= theta  <=>  mean p(done) over the last L steps >= theta / L.
 - hazard: s_t = sigmoid(hazard logit); S_t is the summed hazard over the last L steps (the

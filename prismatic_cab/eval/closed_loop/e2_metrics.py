@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from prismatic_cab.eval.bootstrap import (
+from prismatic_cab.eval.core.bootstrap import (
     DEFAULT_REPLICATES,
     ci_pair,
     format_pm,
@@ -32,7 +32,7 @@ from prismatic_cab.eval.bootstrap import (
     replicate_weights,
     weighted_sums,
 )
-from prismatic_cab.eval.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators, nan_to_none
+from prismatic_cab.eval.core.metrics import DELTA, E2_METRICS, e2_from_counts, e2_indicators, nan_to_none
 
 _SWITCHING_ORDER = {"fs": 0, "cd": 1}
 _SWITCHING_LABEL = {"fs": "FS", "cd": "CD", "off": "OFF"}

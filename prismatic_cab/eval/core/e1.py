@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.bootstrap import (
+from prismatic_cab.eval.core.bootstrap import (
     DEFAULT_REPLICATES,
     bootstrap_e1,
     ci_pair,
@@ -65,7 +65,7 @@ from prismatic_cab.eval.bootstrap import (
     percentile_ci,
     replicate_weights,
 )
-from prismatic_cab.eval.calibration import (
+from prismatic_cab.eval.core.calibration import (
     DEFAULT_L_GRID,
     CalibrationEntry,
     CalibrationFile,
@@ -76,7 +76,7 @@ from prismatic_cab.eval.calibration import (
     check_criterion,
     validate_L_grid,
 )
-from prismatic_cab.eval.metrics import (
+from prismatic_cab.eval.core.metrics import (
     DELTA,
     GROUPS,
     E1Indicators,
@@ -87,9 +87,9 @@ from prismatic_cab.eval.metrics import (
     oneshot_indicators,
     oneshot_summary,
 )
-from prismatic_cab.eval.scores_io import ScoreRecord, group_by_method, read_scores, stream_sha256
-from prismatic_cab.eval.step_ranking import PooledSteps
-from prismatic_cab.eval.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
+from prismatic_cab.eval.core.scores_io import ScoreRecord, group_by_method, read_scores, stream_sha256
+from prismatic_cab.eval.core.step_ranking import PooledSteps
+from prismatic_cab.eval.core.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 CALIBRATION_FILE = "calibration.json"

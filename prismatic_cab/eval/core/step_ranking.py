@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import DELTA, window_bounds
+from prismatic_cab.eval.core.metrics import DELTA, window_bounds
 from prismatic_cab.util.ranking import auroc_from_counts, average_precision_from_counts, tied_group_ends
 
 #: bootstrap replicates processed at once (bounds the (replicates, steps) work arrays)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import DELTA
+from prismatic_cab.eval.core.metrics import DELTA
 
 READOUT_KIND = "mlp1"
 TINY = 1e-30

@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from prismatic_cab.eval.metrics import (
+from prismatic_cab.eval.core.metrics import (
     E1_METRICS,
     E1Indicators,
     OneShotIndicators,
@@ -38,7 +38,7 @@ from prismatic_cab.eval.metrics import (
     present_groups,
     worst_case_regret,
 )
-from prismatic_cab.eval.step_ranking import PooledSteps
+from prismatic_cab.eval.core.step_ranking import PooledSteps
 
 DEFAULT_REPLICATES = 2000
 CI_PERCENTILES = (2.5, 97.5)

@@ -23,7 +23,7 @@ import numpy as np
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
 from prismatic_cab.data.tasks import get_task
-from prismatic_cab.eval.envs import Frame, horizon_for
+from prismatic_cab.eval.closed_loop.envs import Frame, horizon_for
 
 #: MineStudio's env-action keys we never press (the policy's vocabulary has no such buttons)
 _UNUSED_KEYS = ("ESC", "swapHands", "pickItem")

@@ -20,9 +20,6 @@ from prismatic_cab.export.loader import load_exported_policy
 from prismatic_cab.models import get_text_tokenizer
 from prismatic_cab.models.text import pad_instructions
 
-#: readouts of a BPT export (``learnable`` is fit on the dev bank, see ``learnable_readout``)
-BPT_READOUTS: tuple[str, ...] = ("full", "before", "after", "constant", "learnable")
-
 
 @dataclass
 class EvalPolicy:

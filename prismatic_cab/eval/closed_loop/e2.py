@@ -54,11 +54,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from prismatic_cab.data.tasks import COMPOSITES, TASKS
-from prismatic_cab.eval.calibration import CalibrationFile
-from prismatic_cab.eval.envs import TestbedEnv, horizon_for
-from prismatic_cab.eval.learnable_readout import LearnableReadout
-from prismatic_cab.eval.policy import EvalPolicy
-from prismatic_cab.eval.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
+from prismatic_cab.eval.closed_loop.envs import TestbedEnv, horizon_for
+from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
+from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.learnable_readout import LearnableReadout
+from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import append_text
@@ -405,7 +405,7 @@ def _record(result, policy: EvalPolicy, mode: str, control: str, settings: dict)
 
 def _bare_env(env: str, spec: EpisodeSpec, horizon: int | None):
     if env == "minestudio":
-        from prismatic_cab.eval.minestudio_env import MineStudioEnv
+        from prismatic_cab.eval.closed_loop.minestudio_env import MineStudioEnv
 
         return MineStudioEnv(spec.tasks, max_steps=horizon)
     return TestbedEnv(spec.tasks, max_steps=horizon)

@@ -1,0 +1,52 @@
+"""Where a step ranking fails: the in-window steps against each kind of negative step, separately.
+
+Why: the pooled step AUROC (``step_ranking``) mixes three kinds of negatives with different causes of error:
+steps long before the event (the model fires early), steps after the window (it keeps firing once the event
+is past: a post-event stretch the training crops never showed), and every step of an episode without the
+event (it fires on activity that never completes). One AUROC per kind, and the mean score per region, say
+which lever to pull. Regions use the E1 window |t - t*| <= Delta; AUROC counts ties one half (``util.ranking``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from prismatic_cab.eval.core.metrics import DELTA, nan_to_none, window_bounds
+from prismatic_cab.util.ranking import auroc
+
+REGIONS = ("window", "early", "late", "no_event")
+
+
+def step_regions(length: int, t_star: int | None, delta: int = DELTA) -> np.ndarray:
+    """(length,) region index into ``REGIONS`` of every step of one episode."""
+    region = np.full(int(length), REGIONS.index("no_event"), dtype=np.int64)
+    if t_star is not None:
+        lo, hi = window_bounds(int(t_star), int(length), delta)
+        region[:lo] = REGIONS.index("early")
+        region[lo:hi + 1] = REGIONS.index("window")
+        region[hi + 1:] = REGIONS.index("late")
+    return region
+
+
+def region_summary(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], delta: int = DELTA) -> dict:
+    """``{region: {"steps", "mean_score"}}`` and ``auroc_vs_<region>`` (window steps against that region's)."""
+    if len(scores) != len(t_stars):
+        raise ValueError(f"{len(scores)} score streams but {len(t_stars)} t* values")
+    values = [np.asarray(s, dtype=np.float64).reshape(-1) for s in scores]
+    value = np.concatenate(values) if values else np.zeros(0)
+    region = np.concatenate([step_regions(v.size, t, delta) for v, t in zip(values, t_stars)]) if values \
+        else np.zeros(0, dtype=np.int64)
+    out: dict = {}
+    window = value[region == 0]
+    for k, name in enumerate(REGIONS):
+        part = value[region == k]
+        out[name] = {"steps": int(part.size), "mean_score": nan_to_none(float(part.mean()) if part.size else np.nan)}
+        if name != "window" and (window.size == 0 or part.size == 0):
+            out[f"auroc_vs_{name}"] = None      # undefined without both kinds of step
+        elif name != "window":
+            both = np.concatenate([window, part])
+            labels = np.concatenate([np.ones(window.size, bool), np.zeros(part.size, bool)])
+            out[f"auroc_vs_{name}"] = nan_to_none(auroc(both, labels))
+    return out

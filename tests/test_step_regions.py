@@ -1,0 +1,32 @@
+"""eval/core/step_regions.py: window steps ranked against early / late / no-event steps separately."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from prismatic_cab.eval.core.step_regions import region_summary, step_regions
+
+
+def test_regions_follow_the_e1_window_and_are_clipped_to_the_episode():
+    r = step_regions(200, 50)
+    assert (r[:30] == 1).all() and (r[30:71] == 0).all() and (r[71:] == 2).all()
+    assert (step_regions(40, 5)[:26] == 0).all() and (step_regions(40, 5)[26:] == 2).all()
+    assert (step_regions(10, None) == 3).all()
+
+
+def test_each_negative_region_gets_its_own_auroc_and_mean():
+    event = np.concatenate([np.zeros(30), np.ones(41), np.full(129, 2.0)])      # t* = 50, length 200
+    eventless = np.ones(100)                                                    # ties with the window
+    out = region_summary([event, eventless], [50, None])
+    assert {k: out[k]["steps"] for k in ("window", "early", "late", "no_event")} == \
+        {"window": 41, "early": 30, "late": 129, "no_event": 100}
+    assert out["auroc_vs_early"] == 1.0 and out["auroc_vs_late"] == 0.0 and out["auroc_vs_no_event"] == 0.5
+    assert out["late"]["mean_score"] == pytest.approx(2.0) and out["window"]["mean_score"] == pytest.approx(1.0)
+
+
+def test_undefined_without_window_steps():
+    out = region_summary([np.ones(20)], [None])
+    assert out["window"]["steps"] == 0 and out["auroc_vs_no_event"] is None and out["window"]["mean_score"] is None
+    with pytest.raises(ValueError, match="2 score streams but 1"):
+        region_summary([np.ones(3), np.ones(3)], [None])

@@ -1,0 +1,48 @@
+"""Where each method's step ranking fails: in-window steps against early / late / no-event steps, per method.
+
+    python vla_scripts/score_regions.py --scores runs/learn/e1/scores_test.jsonl [--methods '[cab/full, binary]']
+
+Reads an E1 score file (``evaluate.py`` writes ``scores_dev.jsonl`` / ``scores_test.jsonl``) and prints one JSON
+line per method: steps and mean score per region and the AUROC of the window against each other region
+(``prismatic_cab.eval.core.step_regions``). Numpy only: no model is loaded.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.validation import require
+from prismatic_cab.eval.core.scores_io import group_by_method, read_scores
+from prismatic_cab.eval.core.step_regions import region_summary
+from prismatic_cab.util.cli import run_cli
+
+
+@dataclass
+class ScoreRegionsConfig:
+    scores: str = ""                     # an E1 score file (JSON lines, .jsonl or .jsonl.gz)
+    methods: list[str] = field(default_factory=list)  # methods to report; empty = every method in the file
+
+    def __post_init__(self) -> None:
+        require(bool(self.scores), "scores", "an E1 score file", self.scores)
+
+
+def main(argv: Sequence[str]) -> dict:
+    cfg = parse_cli(ScoreRegionsConfig, argv)
+    by_method = group_by_method(read_scores(cfg.scores))
+    unknown = sorted(set(cfg.methods) - set(by_method))
+    if unknown:
+        raise ValueError(f"methods: {unknown} not in {cfg.scores} (it has {sorted(by_method)})")
+    out = {}
+    for method in cfg.methods or sorted(by_method):
+        recs = by_method[method]
+        out[method] = region_summary([r.scores for r in recs], [r.t_star for r in recs])
+        print(json.dumps({"method": method, **out[method]}))
+    return out
+
+
+if __name__ == "__main__":
+    run_cli(main, sys.argv[1:])

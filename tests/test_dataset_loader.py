@@ -237,3 +237,24 @@ def test_no_event_segments_cover_eventless_recordings_and_label_every_step_no_ev
     jittered = dataset(tmp_path / "shards2", t_star_jitter=5)
     i = next(i for i, (s, _) in enumerate(jittered.examples) if jittered.segments[s]["meta"]["t_star"] is None)
     assert (jittered[i]["event_offset"] == NO_EVENT).all()
+
+
+def test_window_repeat_lists_in_window_examples_r_times_and_nothing_else(shards):
+    """data.window_repeat (issue 18's class-balance flag): examples whose position-0 label is in the BPT window
+    appear r times, every other example once; 1 (the default) is the plain list."""
+    vocab = BPTVocab(20)
+    plain, tripled = dataset(shards), dataset(shards, window_repeat=3)
+    def counts(ds):
+        out = {}
+        for s, t in ds.examples:
+            out[(int(s), int(t))] = out.get((int(s), int(t)), 0) + 1
+        return out
+    a, b = counts(plain), counts(tripled)
+    assert set(a) == set(b) and all(v == 1 for v in a.values())
+    for (s, t), n in b.items():
+        t_star = plain.segments[s]["meta"]["t_star"]
+        in_window = vocab.label(t - t_star) != vocab.ow_id
+        assert n == (3 if in_window else 1), (s, t, t_star)
+    assert sum(b.values()) > len(a)
+    with pytest.raises(ValueError, match="data.window_repeat"):
+        dataset(shards, window_repeat=0)

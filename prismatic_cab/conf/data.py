@@ -64,9 +64,15 @@ class DataConfig:
     num_workers: int = 2                 # DataLoader worker processes per rank
     prefetch_factor: int = 2
     t_star_jitter: int = 0               # a: train on t* + eps, eps ~ Unif{-a..a} per example (ablation iii); 0 = off
+    # issue 18's class-balance flag (1 = off, the paper's uniform draw): every training example whose decision step
+    # lies in its event's BPT window (|t - t*| < K: a label other than OW at position 0) is listed this many times,
+    # so an epoch draws in-window steps this much more often (never applied to the dev pass)
+    window_repeat: int = 1
 
     def __post_init__(self) -> None:
         require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)
         require(isinstance(self.t_star_jitter, int) and not isinstance(self.t_star_jitter, bool)
                 and self.t_star_jitter >= 0, "data.t_star_jitter", "an integer >= 0", self.t_star_jitter)
         require(self.num_workers >= 0, "data.num_workers", "an integer >= 0", self.num_workers)
+        require(isinstance(self.window_repeat, int) and not isinstance(self.window_repeat, bool)
+                and self.window_repeat >= 1, "data.window_repeat", "an integer >= 1", self.window_repeat)

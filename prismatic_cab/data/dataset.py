@@ -8,7 +8,10 @@ ablation) every label of example i (BPT ids and the baselines' d) uses t* + eps,
 drawn from (seed, i) alone, so the global batch stays a pure function of (seed, step) and resume
 is exact. The crop was cut at build time around the clean t*, so the jittered t* is clipped to the
 stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. A "no event"
-segment (t* null: ``crop.negatives_per_recording``) labels every step d = ``NO_EVENT`` (never jittered). Reads
+segment (t* null: ``crop.negatives_per_recording``) labels every step d = ``NO_EVENT`` (never jittered). With
+``window_repeat`` r > 1 (issue 18's class-balance flag) every example whose decision step lies in its event's
+BPT window (|t - t*| < K, clean t*) is listed r times, so the seeded epoch permutation draws it r times as often;
+the list is a function of the shards alone, so resume stays exact. Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -48,9 +51,11 @@ def load_manifest(root: str | Path) -> dict:
 class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
-                 drop_null_actions: bool = True, t_star_jitter: int = 0) -> None:
+                 drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
+        if not isinstance(window_repeat, int) or window_repeat < 1:
+            raise ValueError(f"data.window_repeat: expected an integer >= 1, got {window_repeat!r}")
         self.t_star_jitter = t_star_jitter
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
@@ -71,6 +76,9 @@ class CropDataset(torch.utils.data.Dataset):
             ts = np.arange(m["decision_lo"], m["decision_hi"] + 1)
             if drop_null_actions and m["null_decisions"]:
                 ts = ts[~np.isin(ts, m["null_decisions"])]
+            if window_repeat > 1 and m["t_star"] is not None:
+                in_window = np.abs(ts - int(m["t_star"])) < bpt_window
+                ts = np.sort(np.concatenate([ts] + [ts[in_window]] * (window_repeat - 1)), kind="stable")
             rows.append(np.stack([np.full_like(ts, s), ts], 1))
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
         self._files: dict[str, object] = {}

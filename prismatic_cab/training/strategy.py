@@ -116,7 +116,8 @@ class TrainingStrategy(abc.ABC):
         dataset = CropDataset(cfg.shard_root, cfg.data.split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
                               dataset_bpt_window(cfg), cfg.model.max_text_len,
                               cfg.model.backbone.image_size, seed=cfg.seed,
-                              drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=cfg.data.t_star_jitter)
+                              drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=cfg.data.t_star_jitter,
+                              window_repeat=cfg.data.window_repeat)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)

@@ -14,9 +14,9 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
+from prismatic_cab.conf.bench import BenchDataConfig
 from prismatic_cab.conf.data import BuildShardsConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.data.collate import Collator
@@ -27,13 +27,6 @@ from prismatic_cab.data.shards.format import decode_jpeg
 from prismatic_cab.data.vpt.video import decode_frames
 from prismatic_cab.models.text import ByteTokenizer
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class BenchDataConfig:
-    recordings: str = "runs/demo/recordings"  # a folder of VPT-format recordings
-    samples: int = 400
-    batch_size: int = 8
 
 
 def main(argv: Sequence[str]) -> dict:

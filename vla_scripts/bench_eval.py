@@ -15,25 +15,13 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from prismatic_cab.conf.bench import BenchEvalConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class BenchEvalConfig:
-    export: str = ""                      # an export folder ("" = tiny random How-ON and How-OFF exports)
-    bank: str = ""                        # a bank folder ("" = a small noised-expert bank)
-    episodes: int = 8                     # bank episodes scored
-    e2_steps: int = 200                   # closed-loop horizon per E2 episode
-    e2_episodes: int = 8                  # E2 episodes run together
-    batch_size: int = 16
-    replicates: int = 2000
-    bootstrap_episodes: int = 3200
 
 
 def _tiny_exports(root: Path) -> list[str]:

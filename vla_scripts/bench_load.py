@@ -20,37 +20,14 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from prismatic_cab.conf.bench import SIZE_FIELDS, BenchLoadConfig  # noqa: E402
 from prismatic_cab.conf.experiment import parse_cli  # noqa: E402
 from prismatic_cab.util.cli import run_cli  # noqa: E402
-
-SIZE_FIELDS = ("vision_hidden_size", "vision_num_layers", "vision_num_heads", "vision_intermediate_size",
-               "text_hidden_size", "text_num_layers", "text_num_heads", "text_num_kv_heads", "text_head_dim",
-               "text_intermediate_size", "text_vocab_size")
-
-
-@dataclass
-class BenchLoadConfig:
-    ranks: int = 2
-    vision_hidden_size: int = 768
-    vision_num_layers: int = 12
-    vision_num_heads: int = 12
-    vision_intermediate_size: int = 3072
-    text_hidden_size: int = 2048
-    text_num_layers: int = 8
-    text_num_heads: int = 8
-    text_num_kv_heads: int = 1
-    text_head_dim: int = 256
-    text_intermediate_size: int = 8192
-    text_vocab_size: int = 65536
-    role: str = "driver"                 # driver | write | old | new (the last three are internal)
-    folder: str = ""                     # internal: the checkpoint folder
-    out_dir: str = ""                    # internal: where each rank writes its figures
 
 
 def train_config(args: BenchLoadConfig, folder: str):

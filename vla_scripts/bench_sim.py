@@ -14,8 +14,8 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 
+from prismatic_cab.conf.bench import BenchSimConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.sim import make_env, make_expert
 from prismatic_cab.sim.recorder import record_episode
@@ -23,13 +23,6 @@ from prismatic_cab.util.cli import run_cli
 
 BENCH_TASKS = ("mine:oak_log", "combat:cow", "craft:crafting_table", "combat:skeleton", "mine:obsidian",
                "smelt:cooked_chicken")
-
-
-@dataclass
-class BenchSimConfig:
-    steps: int = 2000                    # env steps per task at 224x224
-    episodes: int = 4                    # recorded expert episodes (<= 4)
-    repeats: int = 3                     # runs per task; the best is reported
 
 
 def main(argv: Sequence[str]) -> dict:

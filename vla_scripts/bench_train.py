@@ -21,11 +21,12 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
+from prismatic_cab.conf.bench import BENCH_TRAIN_SIZES as SIZES
+from prismatic_cab.conf.bench import BenchTrainConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.training.distributed import init_distributed
@@ -33,31 +34,6 @@ from prismatic_cab.training.strategy import FSDPStrategy
 from prismatic_cab.util.cli import run_cli
 
 HERE = Path(__file__).resolve().parent
-# overrides on top of --model_config (the tiny config): "small" is the compute-bound size of issue 12
-SIZES = {"tiny": (),
-         "small": ("--model.backbone.text_hidden_size", "256", "--model.backbone.text_intermediate_size", "1024",
-                   "--model.backbone.text_num_layers", "4", "--model.backbone.text_num_heads", "4",
-                   "--model.backbone.text_head_dim", "64")}
-
-
-@dataclass
-class BenchTrainConfig:
-    data_root: str = "runs/demo/shards"  # a build_shards output
-    steps: int = 20                      # timed steps of each loop, per run
-    warmup: int = 3
-    runs: int = 3                        # interleaved full/bare runs; medians are reported
-    per_device_batch_size: int = 4
-    log_interval: int = 10               # the full loop's host syncs (metrics) happen every this many steps
-    num_workers: int = 1                 # the full loop's loader worker processes (0 = load in the training process)
-    size: str = "tiny"                   # tiny | small (see SIZES)
-    model_config: str = str(HERE.parent / "configs" / "cab_tiny.yaml")
-
-    def __post_init__(self) -> None:
-        if self.size not in SIZES:
-            raise ValueError(f"size: expected one of {sorted(SIZES)}, got {self.size!r}")
-        for name in ("steps", "runs", "per_device_batch_size", "log_interval"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {getattr(self, name)}")
 
 
 def full_run(strategy, steps: int) -> tuple[float, dict[str, float]]:

@@ -21,36 +21,11 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require, require_choice
+from prismatic_cab.conf.scripts import BuildBankConfig
+from prismatic_cab.conf.validation import require
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class BuildBankConfig:
-    out: str = ""
-    split: str = "dev"                    # dev | test
-    episodes_per_task: int = 10
-    tasks: list[str] = field(default_factory=list)      # empty = every testbed single task
-    behaviour: list[str] = field(default_factory=lambda: ["expert:0.0", "expert:0.3", "expert:0.6"])
-    workers: int = 1
-    seed: int = 0
-    stride: int = 4                       # query stride of export behaviours
-    batch_size: int = 8                   # export behaviours: episodes per policy call
-    horizon: int = 0                      # 0 = T_max (600 single / 1800 composite); shorter for smoke runs only
-    index_recordings: bool = False        # index the VPT recordings already in --out instead of rolling out
-    seal: bool = False                    # seal the bank.json already in --out (hand-written or edited) as it stands
-
-    def __post_init__(self) -> None:
-        require(bool(self.out), "out", "an output folder", self.out)
-        require_choice(self.split, "split", ("dev", "test"))
-        require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
-        require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
-        require(self.seed >= 0, "seed", "an integer >= 0", self.seed)
-        require(not (self.seal and self.index_recordings), "seal", "false with --index_recordings true (indexing "
-                "seals the bank it writes)", self.seal)
 
 
 def main(argv: Sequence[str]) -> dict:

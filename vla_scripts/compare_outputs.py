@@ -18,26 +18,15 @@ import json
 import re
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require
+from prismatic_cab.conf.scripts import CompareOutputsConfig
 
 RESULT_NAMES = ("results.json", "calibration.json", "choice.json", "reliability.json", "audit.jsonl",
                 "episodes.jsonl", "reference.jsonl", "scores_dev.jsonl", "scores_test.jsonl", "learn.json")
 #: report lines that carry wall time, dates or absolute paths by design
 VOLATILE_LINE = re.compile(r"\d+(\.\d+)? ?(s|min)\b|UTC|/tmp/|/work/|runs/|seconds|commit [0-9a-f]{7}")
-
-
-@dataclass
-class CompareOutputsConfig:
-    before: str = ""                     # the folder written by the old code
-    after: str = ""                      # the folder written by the new code, same command
-
-    def __post_init__(self) -> None:
-        require(bool(self.before) and bool(self.after), "before/after", "two output folders", (self.before,
-                                                                                                self.after))
 
 
 def result_files(root: Path) -> list[Path]:

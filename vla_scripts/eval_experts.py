@@ -17,11 +17,11 @@ import json
 import multiprocessing as mp
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.scripts import EvalExpertsConfig
 from prismatic_cab.sim import COMPOSITES, TASKS, make_env, make_expert
 from prismatic_cab.util.cli import run_cli
 
@@ -55,17 +55,6 @@ def parse_composite(spec: str) -> tuple[str, ...]:
         raise ValueError(f"composites: unknown composite {spec!r}; expected 'A>B', one of "
                          f"{['>'.join(k) for k in COMPOSITES]}")
     return parts
-
-
-@dataclass
-class EvalExpertsConfig:
-    seeds: int = 50                      # episodes per task (seeds 10000..)
-    horizon: int = 600                   # single tasks
-    composite_horizon: int = 1800
-    tasks: list[str] = field(default_factory=lambda: list(TASKS))
-    composites: list[str] = field(default_factory=lambda: [">".join(k) for k in COMPOSITES])   # "A>B"
-    noise: float = 0.0                   # expert behaviour-noise level in [0, 1]
-    workers: int = 1
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -10,22 +10,11 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require
+from prismatic_cab.conf.scripts import ExportConfig
 from prismatic_cab.export.exporter import export_checkpoint
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class ExportConfig:
-    checkpoint: str = ""                 # a checkpoint folder (step-NNNNNN) or its run's checkpoints/latest (or URL)
-    out: str = ""                        # export folder (model.safetensors, config.json, manifest.json)
-
-    def __post_init__(self) -> None:
-        require(bool(self.checkpoint), "checkpoint", "a checkpoint folder", self.checkpoint)
-        require(bool(self.out), "out", "an output folder", self.out)
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -31,12 +31,12 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 import torch.distributed as dist
 
+from prismatic_cab.conf.bench import GpuCheckConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.data.synthetic import synthetic_batch
@@ -55,32 +55,6 @@ from bench_train import SIZES as BENCH_SIZES  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 # the tiny config and bench_train.py's compute-bound "small" variant of it (wider, deeper decoder)
 SIZES = {name: (str(ROOT / "configs" / "cab_tiny.yaml"), overrides) for name, overrides in BENCH_SIZES.items()}
-
-
-@dataclass
-class GpuCheckConfig:
-    out: str = ""                                  # also write the JSON here (e.g. docs/results/gpu_check.json)
-    sections: list[str] = field(default_factory=lambda: ["nccl", "precision", "memory_3b"])
-    precision_sizes: list[str] = field(default_factory=lambda: ["tiny", "small"])
-    precision_steps: int = 20
-    precision_batch: int = 4
-    precision_rtol: float = 0.02                   # max |loss_bf16 - loss_fp32| / loss_fp32 over the steps
-    memory_config: str = str(ROOT / "configs" / "cab_paligemma_3b.yaml")
-    memory_optimizers: list[str] = field(default_factory=lambda: ["adamw", "apollo-mini"])
-    memory_batches: list[int] = field(default_factory=lambda: [1, 4])
-    memory_steps: int = 3                          # timed steps after one warm-up step
-    plan_tolerance: float = 0.10                   # |measured - plan| / measured
-    nccl_megabytes: int = 64
-
-    def __post_init__(self) -> None:
-        unknown = sorted(set(self.sections) - {"nccl", "precision", "memory_3b"})
-        if unknown:
-            raise ValueError(f"sections: unknown {unknown}; expected a subset of ['nccl', 'precision', 'memory_3b']")
-        bad = sorted(set(self.precision_sizes) - set(SIZES))
-        if bad:
-            raise ValueError(f"precision_sizes: unknown {bad}; expected a subset of {sorted(SIZES)}")
-        if self.precision_steps < 1 or self.memory_steps < 1:
-            raise ValueError("precision_steps / memory_steps: expected integers >= 1")
 
 
 # --- a training step on synthetic batches ----------------------------------------------------------

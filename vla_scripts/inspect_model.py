@@ -11,20 +11,14 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
 from typing import Sequence
 
 from prismatic_cab.conf import parse_cli
-from prismatic_cab.conf.training import TrainConfig
+from prismatic_cab.conf.scripts import InspectConfig
 from prismatic_cab.models import get_policy
 from prismatic_cab.models.accounting import parameter_counts, sequence_counts
 from prismatic_cab.training.memory_plan import memory_plan
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class InspectConfig(TrainConfig):
-    world_size: int = 1                  # ranks the memory plan assumes
 
 
 def inspect(cfg: InspectConfig) -> dict[str, object]:

@@ -13,31 +13,11 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require
+from prismatic_cab.conf.scripts import DemoDataConfig
 from prismatic_cab.sim.demo_data import make_demo_recordings
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class DemoDataConfig:
-    out: str = ""                        # output folder of recordings
-    episodes_per_task: int = 8
-    seed: int = 0
-    tasks: list[str] = field(default_factory=list)  # task ids; empty = the demo's default four
-    workers: int = 1
-    noise: float = 0.0                   # expert behaviour-noise level in [0, 1]; 0 = noiseless (as before)
-    split: str = "train"                 # train | dev: which seed range (dev: held-out shards for the dev curves)
-    full_horizon: bool = False           # record all 600 steps (the expert idles after success, as in a bank)
-
-    def __post_init__(self) -> None:
-        require(bool(self.out), "out", "an output folder", self.out)
-        require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
-        require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
-        require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
-        require(self.split in ("train", "dev"), "split", "one of ['train', 'dev']", self.split)
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -13,29 +13,12 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require, require_choice
+from prismatic_cab.conf.scripts import PlotConfig
 from prismatic_cab.training.curves import plot_runs
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class PlotConfig:
-    run_dirs: list[str] = field(default_factory=list)  # training run dirs (each with a metrics.jsonl)
-    names: list[str] = field(default_factory=list)     # legend names (default: the run dirs' folder names)
-    out: str = ""                        # PNG path (default: RUN_DIR/curves.png for one run, else required)
-    x: str = "step"                      # step | minutes (the training loop's own clock, dev passes included)
-    title: str = ""
-
-    def __post_init__(self) -> None:
-        require(bool(self.run_dirs), "run_dirs", "one or more training run dirs", self.run_dirs)
-        require(not self.names or len(self.names) == len(self.run_dirs), "names", "one name per run dir",
-                self.names)
-        require(bool(self.out) or len(self.run_dirs) == 1, "out", "a PNG path when plotting several runs", self.out)
-        require_choice(self.x, "x", ("step", "minutes"))
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -17,10 +17,10 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.scripts import DemoConfig
 from prismatic_cab.util.cli import run_cli
 
 HERE = Path(__file__).resolve().parent
@@ -35,17 +35,6 @@ def stage(name: str, cmd: list[str]) -> dict:
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else "{}"
     print(f"   done in {time.perf_counter() - start:.1f}s", flush=True)
     return json.loads(last)
-
-
-@dataclass
-class DemoConfig:
-    out: str = "runs/demo"               # recordings/, shards/, train/, export/ go here
-    nproc: int = 2                       # torchrun ranks
-    max_steps: int = 150
-    episodes_per_task: int = 8
-    model_config: str = str(HERE.parent / "configs" / "cab_tiny.yaml")  # the experiment config to train
-    eval_episodes_per_task: int = 2      # per bank split and task (the paper: 50)
-    eval_horizon: int = 120              # steps per evaluation episode (the paper's T_max: 600 / 1800)
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -17,18 +17,20 @@ continues where it stopped. Sizes are the preset's (``prismatic_cab.study.preset
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.scripts import StudyCliConfig
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study import learn, pipeline
 from prismatic_cab.study import stages as study_stages
-from prismatic_cab.study.presets import METHODS, PRESETS, get_preset, same_study
+from prismatic_cab.study.presets import METHODS, get_preset, same_study
 from prismatic_cab.study.report import publish, write_report
+from prismatic_cab.util.cli import run_cli
 
 
 def git_commit() -> str:
@@ -41,12 +43,7 @@ def git_commit() -> str:
 
 
 def main(argv: list[str]) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", required=True, choices=sorted(PRESETS), help="study sizes")
-    parser.add_argument("--out", required=True, help="study folder (stages resume from its done markers)")
-    parser.add_argument("--publish", default="", help="also copy report.md and the files it links to here "
-                                                       "(e.g. docs/results/testbed.md)")
-    args = parser.parse_args(argv)
+    args = parse_cli(StudyCliConfig, argv)
     preset, out = get_preset(args.preset), Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     command = " ".join([Path(sys.executable).name, "vla_scripts/run_study.py", *argv])
@@ -91,4 +88,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main, sys.argv[1:])

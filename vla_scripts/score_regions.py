@@ -12,22 +12,12 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require
+from prismatic_cab.conf.scripts import ScoreRegionsConfig
 from prismatic_cab.eval.core.scores_io import group_by_method, read_scores
 from prismatic_cab.eval.core.step_regions import region_summary
 from prismatic_cab.util.cli import run_cli
-
-
-@dataclass
-class ScoreRegionsConfig:
-    scores: str = ""                     # an E1 score file (JSON lines, .jsonl or .jsonl.gz)
-    methods: list[str] = field(default_factory=list)  # methods to report; empty = every method in the file
-
-    def __post_init__(self) -> None:
-        require(bool(self.scores), "scores", "an E1 score file", self.scores)
 
 
 def main(argv: Sequence[str]) -> dict:

@@ -13,28 +13,19 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import torch
 from tqdm import tqdm
 
-from prismatic_cab.conf import ExperimentConfig, parse_cli
+from prismatic_cab.conf import parse_cli
+from prismatic_cab.conf.scripts import SmokeConfig
 from prismatic_cab.data.synthetic import synthetic_batch
 from prismatic_cab.models import get_policy, get_text_tokenizer
 from prismatic_cab.overwatch import get_overwatch
 from prismatic_cab.util.cli import run_cli
 from prismatic_cab.util.io import atomic_write_json
-
-
-@dataclass
-class SmokeConfig(ExperimentConfig):
-    steps: int = 30                      # optimizer steps on the synthetic batches
-    batch_size: int = 4
-    num_batches: int = 2                 # distinct synthetic batches cycled through
-    lr: float = 1e-3
-    run_dir: str = "runs/smoke"          # where smoke.json is written
 
 
 def main(argv: Sequence[str]) -> dict[str, object]:

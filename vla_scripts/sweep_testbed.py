@@ -23,46 +23,15 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
+from prismatic_cab.conf.bench import SWEEP_MODELS as MODELS
+from prismatic_cab.conf.bench import SweepConfig
 from prismatic_cab.conf.experiment import parse_cli
-from prismatic_cab.conf.validation import require
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
-#: setting -> (model overrides, frame size of its shards)
-MODELS: dict[str, tuple[tuple[str, ...], int]] = {
-    "tiny": (("--model.backbone.type", "paligemma-tiny", "--model.freeze_vision", "true"), 224),
-    "testbed": (("--model.backbone.type", "paligemma-testbed", "--model.freeze_vision", "false"), 112),
-}
-
-
-@dataclass
-class SweepConfig:
-    out: str = ""                                   # sweep folder
-    data: dict[str, str] = field(default_factory=dict)       # data volume name -> 224 px shard folder
-    data_112: dict[str, str] = field(default_factory=dict)   # the same recordings as 112 px shards
-    dev_shards: str = ""                            # held-out shards (dev-split seeds), 224 px
-    dev_shards_112: str = ""                        # the same, 112 px
-    models: list[str] = field(default_factory=lambda: list(MODELS))
-    minutes: float = 8.0                            # wall-clock budget of each setting on this box
-    timing_steps: int = 12                          # steps of the timing run that sets max_steps
-    nproc: int = 2                                  # torchrun ranks (the study's 2 x 8)
-    dev_passes: int = 8
-    dev_examples: int = 256
-    extra: list[str] = field(default_factory=list)  # train.py overrides of every setting
-
-    def __post_init__(self) -> None:
-        require(bool(self.out), "out", "a sweep folder", self.out)
-        require(bool(self.data) and set(self.data) == set(self.data_112), "data/data_112",
-                "the same data volume names at 224 and 112 px", (self.data, self.data_112))
-        require(bool(self.dev_shards) and bool(self.dev_shards_112), "dev_shards/dev_shards_112",
-                "held-out shard folders at 224 and 112 px", (self.dev_shards, self.dev_shards_112))
-        require(all(m in MODELS for m in self.models), "models", f"names from {list(MODELS)}", self.models)
-        require(self.minutes > 0 and self.timing_steps >= 4, "minutes/timing_steps", "> 0 and >= 4",
-                (self.minutes, self.timing_steps))
 
 
 def train_command(cfg: SweepConfig, model: str, volume: str, run_dir: Path, steps: int) -> list[str]:

@@ -42,20 +42,20 @@ class PaliGemma3BConfig(BackboneConfig):
     local_files_only: bool = False                   # hub ids: never download, use the local HF cache (offline)
 
     # The released checkpoint's shapes (google/paligemma-3b-pt-224 config.json); checked on load.
-    image_size: int = 224
-    patch_size: int = 14
-    vision_hidden_size: int = 1152
-    vision_num_layers: int = 27
-    vision_num_heads: int = 16
-    vision_intermediate_size: int = 4304
-    text_hidden_size: int = 2048
-    text_num_layers: int = 18
-    text_num_heads: int = 8
-    text_num_kv_heads: int = 1
-    text_head_dim: int = 256
-    text_intermediate_size: int = 16384
-    text_vocab_size: int = 257216
-    image_token_index: int = 257152
+    image_size: int = 224                # input frame size in pixels (square)
+    patch_size: int = 14                 # vision patch size in pixels
+    vision_hidden_size: int = 1152       # vision tower width
+    vision_num_layers: int = 27          # vision tower depth
+    vision_num_heads: int = 16           # vision attention heads
+    vision_intermediate_size: int = 4304  # vision MLP width
+    text_hidden_size: int = 2048         # decoder width
+    text_num_layers: int = 18            # decoder depth
+    text_num_heads: int = 8              # decoder query heads
+    text_num_kv_heads: int = 1           # decoder key/value heads (grouped-query attention)
+    text_head_dim: int = 256             # decoder head dimension
+    text_intermediate_size: int = 16384  # decoder MLP width
+    text_vocab_size: int = 257216        # text vocabulary size
+    image_token_index: int = 257152      # token id of the <image> placeholder
     init_seed: int = 0                               # seed of the random init when load_weights is False
 
     def __post_init__(self) -> None:
@@ -68,16 +68,16 @@ class PaliGemma3BConfig(BackboneConfig):
 class PaliGemmaTinyConfig(BackboneConfig):
     image_size: int = 224                # frames stay 224x224 so data is shared with the 3B config
     patch_size: int = 32                 # 7x7 = 49 vision tokens per frame
-    vision_hidden_size: int = 32
-    vision_num_layers: int = 1
-    vision_num_heads: int = 2
-    vision_intermediate_size: int = 64
-    text_hidden_size: int = 64
-    text_num_layers: int = 2
-    text_num_heads: int = 2
-    text_num_kv_heads: int = 1
-    text_head_dim: int = 32
-    text_intermediate_size: int = 128
+    vision_hidden_size: int = 32         # vision tower width
+    vision_num_layers: int = 1           # vision tower depth
+    vision_num_heads: int = 2            # vision attention heads
+    vision_intermediate_size: int = 64   # vision MLP width
+    text_hidden_size: int = 64           # decoder width
+    text_num_layers: int = 2             # decoder depth
+    text_num_heads: int = 2              # decoder query heads
+    text_num_kv_heads: int = 1           # decoder key/value heads (grouped-query attention)
+    text_head_dim: int = 32              # decoder head dimension
+    text_intermediate_size: int = 128    # decoder MLP width
     init_seed: int = 0                   # the random init is a pure function of this seed
 
     def __post_init__(self) -> None:
@@ -103,15 +103,15 @@ class PaliGemmaTestbedConfig(PaliGemmaTinyConfig):
     96-wide vision tower that trains (configs set ``freeze_vision: false``: a random frozen tower is only a random
     projection), a 2-layer 128-wide decoder. Same builder and byte tokenizer as ``paligemma-tiny``."""
 
-    image_size: int = 112
-    patch_size: int = 14
-    vision_hidden_size: int = 96
-    vision_num_layers: int = 4
-    vision_num_heads: int = 4
-    vision_intermediate_size: int = 192
-    text_hidden_size: int = 128
-    text_num_layers: int = 2
-    text_num_heads: int = 4
-    text_num_kv_heads: int = 1
-    text_head_dim: int = 32
-    text_intermediate_size: int = 256
+    image_size: int = 112                # input frame size in pixels (square)
+    patch_size: int = 14                 # vision patch size in pixels
+    vision_hidden_size: int = 96         # vision tower width
+    vision_num_layers: int = 4           # vision tower depth
+    vision_num_heads: int = 4            # vision attention heads
+    vision_intermediate_size: int = 192  # vision MLP width
+    text_hidden_size: int = 128          # decoder width
+    text_num_layers: int = 2             # decoder depth
+    text_num_heads: int = 4              # decoder query heads
+    text_num_kv_heads: int = 1           # decoder key/value heads (grouped-query attention)
+    text_head_dim: int = 32              # decoder head dimension
+    text_intermediate_size: int = 256    # decoder MLP width

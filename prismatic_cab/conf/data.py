@@ -11,7 +11,7 @@ from prismatic_cab.conf.validation import require
 class CropConfig:
     pre_event: int = 200                 # decision steps start up to this many steps before t*
     bpt_window: int = 20                 # post-event decision range is bpt_window + post_buffer steps (match bpt.K)
-    post_buffer: int = 10
+    post_buffer: int = 10                # extra post-event decision steps beyond the BPT window
     context_frames: int = 4              # F: frames stored before the first decision step
     chunk_len: int = 6                   # C: actions stored after the last decision step
     # issue 18's flag (off = the paper's design): a recording with no event of any built task also yields
@@ -35,12 +35,12 @@ class BuildShardsConfig:
     tasks: list[str] = field(default_factory=list)  # task ids; empty = every registered task
     workers: int = 1                     # parallel processes
     strict: bool = False                 # fail on the first bad recording instead of skipping it
-    recordings_per_shard: int = 8
+    recordings_per_shard: int = 8        # recordings packed into one tar shard
     frame_size: int = 224                # stored frame size (the model's input)
-    jpeg_quality: int = 90
+    jpeg_quality: int = 90               # JPEG quality of the stored frames (1..100)
     dev_fraction: float = 0.1            # split of recordings (deterministic, by name)
-    test_fraction: float = 0.1
-    split_seed: int = 0
+    test_fraction: float = 0.1           # share of recordings in the test split
+    split_seed: int = 0                  # seed of the deterministic by-name split
     stitch_sessions: bool = False        # one episode per VPT session (event baselines from its start)
     overwrite: bool = False              # delete this builder's files in `output` and rebuild (else resume/refuse)
     crop: CropConfig = field(default_factory=CropConfig)
@@ -62,7 +62,7 @@ class DataConfig:
     split: str = "train"                 # train | dev | test
     drop_null_actions: bool = True       # skip decision steps whose action is null (VPT); times never shift
     num_workers: int = 2                 # DataLoader worker processes per rank
-    prefetch_factor: int = 2
+    prefetch_factor: int = 2             # batches each DataLoader worker loads ahead
     t_star_jitter: int = 0               # a: train on t* + eps, eps ~ Unif{-a..a} per example (ablation iii); 0 = off
     # issue 18's class-balance flag (1 = off, the paper's uniform draw): every training example whose decision step
     # lies in its event's BPT window (|t - t*| < K: a label other than OW at position 0) is listed this many times,

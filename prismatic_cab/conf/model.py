@@ -17,8 +17,8 @@ from prismatic_cab.conf.validation import require
 @dataclass
 class ActionTokenConfig:
     camera_binsize: float = 1.0          # mu-law camera bins (JarvisVLA / paper: 1, 10, 20 -> 21x21 = 441)
-    camera_maxval: float = 10.0
-    camera_mu: float = 20.0
+    camera_maxval: float = 10.0          # camera angles are clipped to +-camera_maxval degrees
+    camera_mu: float = 20.0              # mu of the mu-law camera quantisation
 
     def __post_init__(self) -> None:
         for name in ("camera_binsize", "camera_maxval", "camera_mu"):

@@ -21,7 +21,7 @@ class OptimizerConfig(ChoiceRegistry):
     lr: float = 2e-5                     # peak learning rate (paper: 2e-5)
     weight_decay: float = 0.1            # decoupled; never on norms, biases, embeddings
     betas: tuple[float, float] = (0.9, 0.999)
-    eps: float = 1e-8
+    eps: float = 1e-8                    # added to the denominator for numerical stability
     warmup_ratio: float = 0.03           # linear warmup, then cosine to zero
     max_grad_norm: float = 1.0           # global grad-norm clipping (<= 0 disables)
 
@@ -56,7 +56,7 @@ class AdamWConfig(OptimizerConfig):
 @dataclass
 class AdafactorConfig(OptimizerConfig):
     beta2_decay: float = -0.8            # torch.optim.Adafactor semantics (relative step min(lr, 1/sqrt(t)))
-    eps2: float = 1e-3
+    eps2: float = 1e-3                   # Adafactor's second epsilon (relative-step floor)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -70,9 +70,9 @@ class AdafactorConfig(OptimizerConfig):
 class ApolloConfig(OptimizerConfig):
     rank: int = 256                      # projection rank, capped at min(m, n) / 4
     scale_type: str = "channel"          # channel-wise gradient scaling
-    scale: float = 1.0
+    scale: float = 1.0                   # gradient-scaling factor of the projected update
     update_proj_gap: int = 200           # steps between new random projections
-    proj_seed: int = 0
+    proj_seed: int = 0                   # seed of the random projections
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -90,8 +90,8 @@ class ApolloConfig(OptimizerConfig):
 @dataclass
 class ApolloMiniConfig(ApolloConfig):
     rank: int = 1                        # APOLLO-Mini: rank 1, tensor-wise scaling, scale 128
-    scale_type: str = "tensor"
-    scale: float = 128.0
+    scale_type: str = "tensor"           # tensor-wise gradient scaling
+    scale: float = 128.0                 # gradient-scaling factor of the projected update
 
     def rank_for(self, shape: tuple[int, int]) -> int:
         return 1
@@ -100,7 +100,7 @@ class ApolloMiniConfig(ApolloConfig):
 @dataclass
 class WandbConfig:
     mode: str = "disabled"               # disabled | offline | online (online needs a login and the network)
-    project: str = "prismatic-cab"
+    project: str = "prismatic-cab"       # wandb project name
     entity: str | None = None            # never defaulted: your own account/team, or none
     # one wandb run per run dir (training/wandb_run.py): its id is created once and reused by every resume
     name: str | None = None              # the run's display name (None: wandb picks one)
@@ -134,7 +134,7 @@ class TrainConfig(ExperimentConfig):
     resume_overrides: list[str] = field(default_factory=list)  # training fields a resume may change ('[max_steps]')
     overwrite: bool = False              # start afresh in a non-empty run_dir (deletes its checkpoints and metrics)
     lease_timeout_s: float = 900.0       # URL run dirs: a lease whose heartbeat is older than this is stale
-    log_interval: int = 1
+    log_interval: int = 1                # steps between log lines (metrics.jsonl, stdout, wandb)
     # held-out curves (``training/dev_pass.py``): a fixed, seeded set of examples of a shard folder built from
     # dev-split seeds, evaluated rank-parallel every ``dev_interval`` steps and at the last step
     dev_shards: str = ""                 # a build_shards output folder of held-out recordings ("" = no dev pass)
@@ -145,9 +145,9 @@ class TrainConfig(ExperimentConfig):
     device: str = "auto"                 # auto | cpu | cuda
     backend: str = "auto"                # auto (nccl on CUDA, gloo on CPU) | nccl | gloo
     precision: str = "auto"              # auto (bf16 params + fp32 reduce on CUDA, fp32 on CPU) | bf16 | fp32
-    activation_checkpointing: bool = False
+    activation_checkpointing: bool = False  # recompute decoder-layer activations in the backward pass (less memory)
     replicate_degree: int = 1            # HSDP: replicas x (world / replicas) shards; 1 = plain FSDP
-    reshard_after_forward: bool = True
+    reshard_after_forward: bool = True   # FSDP: free gathered parameters after forward (false: keep them)
 
     def __post_init__(self) -> None:
         require(self.max_steps >= 1, "max_steps", "an integer >= 1", self.max_steps)

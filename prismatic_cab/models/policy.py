@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from prismatic_cab.actions.tokenizer import ActionTokenizer
+from prismatic_cab.completion.sampling import inverse_cdf
 from prismatic_cab.conf.model import ModelConfig
 from prismatic_cab.models.attention import additive_mask, positions_from_valid, prefix_lm_allowed
 from prismatic_cab.models.backbone import cache_kwarg
@@ -125,7 +126,8 @@ class CaBPolicy(nn.Module):
         a token drawn from the model's own posterior p_t (a first, no-grad teacher-forced pass), else the label.
 
         ``uniforms`` (B, C, 2) in [0, 1) (``training.scheduled_sampling.scheduled_uniforms``): [..., 0] < p picks
-        the sample, [..., 1] draws it by inverse CDF, so the tokens do not depend on batching or devices.
+        the sample, [..., 1] draws it by inverse CDF (``completion.sampling.inverse_cdf``, evaluation's rule), so the
+        tokens do not depend on batching or devices.
         """
         p = self.cfg.completion.scheduled_sampling if self.is_bpt else 0.0
         if p == 0.0:
@@ -137,9 +139,8 @@ class CaBPolicy(nn.Module):
                              f"got {tuple(uniforms.shape)}")
         with torch.no_grad():
             probs = self(batch).completion.float().softmax(-1)
-        u = uniforms.to(device=probs.device, dtype=probs.dtype)
-        sampled = (probs.cumsum(-1) <= u[..., 1:2]).sum(-1).clamp_max(probs.shape[-1] - 1)
-        return torch.where(u[..., 0] < p, sampled, batch.bpt_ids)
+        picked = uniforms[..., 0].to(device=probs.device, dtype=probs.dtype) < p
+        return torch.where(picked, inverse_cdf(probs, uniforms[..., 1].to(probs.device)), batch.bpt_ids)
 
     def loss(self, output: PolicyOutput, batch: PolicyBatch) -> LossParts:
         """Summed next-token losses per part (completion + button + mouse) with their target counts."""

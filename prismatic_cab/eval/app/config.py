@@ -22,35 +22,35 @@ class EvaluateConfig:
     dev_scores: str = ""                  # scores.jsonl of the dev bank (any detector) ...
     test_scores: str = ""                 # ... and of the test bank
     dev_bank: str = ""                    # or: banks + exports, scored here first
-    test_bank: str = ""
+    test_bank: str = ""                  # ... and the test bank
     calibration: str = ""                 # e1: evaluate test with this frozen file; e2: the rules to switch by
     recalibrate: bool = False             # e1: replace an existing out/calibration.json
     calibrate_by: str = "f1"              # e1: dev metric the rule is chosen by: f1 (the paper's) | oneshot_f1
     bootstrap: int = 2000                 # hierarchical-bootstrap replicates
-    L_grid: list[int] = field(default_factory=lambda: list(DEFAULT_L_GRID))
+    L_grid: list[int] = field(default_factory=lambda: list(DEFAULT_L_GRID))  # windows L tried in calibration
     readouts: list[str] = field(default_factory=lambda: ["full"])  # BPT readouts, one method row each
     first_position: bool = False          # hold each chunk's position-0 readout over the chunk (detection at pos 0)
     # --- policies ----------------------------------------------------------------------------------
-    exports: list[str] = field(default_factory=list)
+    exports: list[str] = field(default_factory=list)  # export folders of the policies evaluated
     names: list[str] = field(default_factory=list)   # method names (default: the export folder names)
     stride: int = 4                       # query every `stride` steps (the paper's inference stride)
     greedy: bool = False                  # argmax BPT tokens / actions instead of sampling
     batch_size: int = 16                  # queries (E1) or episodes (E2) per policy call
     num_threads: int = 0                  # torch intra-op threads on CPU (0 = torch's default); tiny models: 1
     # --- E2 ----------------------------------------------------------------------------------------
-    switching: list[str] = field(default_factory=lambda: ["fs", "cd"])
+    switching: list[str] = field(default_factory=lambda: ["fs", "cd"])  # fs (fixed schedule) | cd (wrapper)
     tasks: str = "single"                 # single | composite | '[mine:oak_log, mine:oak_log+craft:crafting_table]'
-    episodes_per_task: int = 10
+    episodes_per_task: int = 10          # E2 episodes per task
     readout: str = "full"                 # the BPT readout whose calibrated rule CD switches by
-    videos_per_task: int = 2
+    videos_per_task: int = 2             # E2 episodes per task saved as video
     env: str = "testbed"                  # testbed | minestudio (the real game; needs MineStudio + Java)
     control: str = "learned"              # learned: the policy acts | scripted: the testbed expert acts, the
     expert_noise: float = 0.0             #   policy only scores (isolates *when*); the expert's noise level
     horizon: int = 0                      # 0 = the paper's T_max (600 single / 1800 composite); smoke runs only
     overwrite: bool = False               # e2: start --out afresh (its records were run with other settings)
     # --- audit -------------------------------------------------------------------------------------
-    export: str = ""
-    bank: str = ""
+    export: str = ""                     # the export to audit
+    bank: str = ""                       # the bank to audit it on
     episodes: list[str] = field(default_factory=list)  # recordings to plot (default: the first few)
     heatmap: bool = False                 # full class heat map instead of stacked phase masses
 

@@ -144,6 +144,111 @@ def drop_unpublished_recordings(envs: Iterable[EvalEnv]) -> None:
             tmp.unlink(missing_ok=True)
 
 
+@dataclass(frozen=True)
+class _Schedule:
+    """How a group of episodes is run: the switch mode and rule, the query schedule and the stop rules."""
+
+    switching: str
+    rule: SwitchRule | None
+    stride: int
+    greedy: bool
+    readout: str
+    learnable: object
+    stop_on_success: bool
+    stop_on_first_success: bool
+
+
+def _check_switching(switching: str, rule: SwitchRule | None) -> None:
+    if switching not in SWITCHING_MODES:
+        raise ValueError(f"switching: expected one of {list(SWITCHING_MODES)}, got {switching!r}")
+    if switching == "cd" and rule is None:
+        raise ValueError("switching 'cd' needs a calibrated rule (calibration.json)")
+
+
+def _start_group(policy: EvalPolicy, group: list[EpisodeSpec], make_env, make_actor,
+                 schedule: _Schedule) -> list[_Running]:
+    """Reset one environment per spec (in order) and wrap each in its running state."""
+    running = []
+    for spec in group:
+        env = make_env(spec)
+        frame = env.reset(spec.seed)
+        actor = make_actor(spec, env) if make_actor is not None else None
+        running.append(_Running(spec, env, policy, frame, schedule.switching, schedule.rule, actor))
+    return running
+
+
+def _fill_empty_chunks(live: list[_Running], stride: int, ask: Callable[[list[_Running]], None]) -> None:
+    """Query the policy for every live episode whose chunk ran out and whose scores someone reads; the others
+    get a chunk of no-op actions and no scores."""
+    need = [r for r in live if not r.pending]
+    asked = [r for r in need if r.reads_scores()]
+    if asked:
+        ask(asked)
+    for r in need:
+        if not r.reads_scores():   # scripted control, no switch left to decide: the policy is not asked
+            r.pending = [({}, None)] * stride
+
+
+def _take_outputs(live: list[_Running], t: int) -> list[_Running]:
+    """Each live episode takes step t's action and score from its chunk; returns those that switch at t."""
+    switched = []
+    for r in live:
+        r.action, score = r.pending.pop(0)
+        r.scores.append(float("nan") if score is None else score)
+        if r.switcher is not None:
+            fire = score is not None and r.switcher.update(score)
+        else:
+            fire = t in r.fs_steps
+        if fire and r.env.active < len(r.spec.tasks) - 1:
+            r.env.set_active(r.env.active + 1)
+            r.switch_steps.append(t)
+            switched.append(r)
+        elif fire and len(r.spec.tasks) == 1 and not r.switch_steps:
+            r.switch_steps.append(t)  # single task: the first Complete(t) is its "done" signal
+    return switched
+
+
+def _requery_switched(switched: list[_Running], ask: Callable[[list[_Running]], None]) -> None:
+    """Re-query at once with the new instruction (its first readout is the switch step's); drop the rest of
+    the chunk of a switched episode whose scores nobody reads any more."""
+    again = [r for r in switched if r.reads_scores()]
+    if again:
+        ask(again)
+        for r in again:
+            r.action, _ = r.pending.pop(0)
+    for r in switched:
+        if not r.reads_scores():
+            r.pending = []
+
+
+def _step_envs(live: list[_Running], schedule: _Schedule) -> None:
+    """Execute each live episode's action (its actor's under scripted control) and apply the stop rules."""
+    for r in live:
+        frame = r.env.step(r.actor() if r.actor is not None else r.action)
+        if r.reads_scores():   # preprocessing (a JPEG round trip per frame) only for a policy to read
+            r.observe(frame)
+        r.finished = (schedule.stop_on_success and r.env.active == len(r.spec.tasks) - 1
+                      and all(s is not None for s in r.env.first_success)) \
+            or (schedule.stop_on_first_success and r.env.first_success[0] is not None)
+
+
+def _run_group(policy: EvalPolicy, running: list[_Running], generator, schedule: _Schedule) -> int:
+    """Step one group of episodes to its horizon (or until every episode finished); returns its env steps."""
+    ask = lambda rs: _query(policy, rs, schedule.stride, schedule.greedy, generator,  # noqa: E731
+                            schedule.readout, schedule.learnable)
+    env_steps = 0
+    for t in range(max(r.env.max_steps for r in running)):
+        live = [r for r in running if t < r.env.max_steps and not r.finished]
+        if not live:
+            break
+        _fill_empty_chunks(live, schedule.stride, ask)
+        switched = _take_outputs(live, t)
+        _requery_switched(switched, ask)
+        _step_envs(live, schedule)
+        env_steps += len(live)
+    return env_steps
+
+
 @torch.no_grad()
 def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callable[[EpisodeSpec], EvalEnv], *,
                  switching: str = "off", rule: SwitchRule | None = None, stride: int = 4, greedy: bool = False,
@@ -155,64 +260,16 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
     """Roll every spec out to its horizon (or, with ``stop_on_success``, until every sub-task succeeded);
     ``on_done`` sees each result as soon as its group ends. ``make_actor(spec, env)`` (called after the
     reset) gives scripted control: its actions are executed, the policy only scores."""
-    if switching not in SWITCHING_MODES:
-        raise ValueError(f"switching: expected one of {list(SWITCHING_MODES)}, got {switching!r}")
-    if switching == "cd" and rule is None:
-        raise ValueError("switching 'cd' needs a calibrated rule (calibration.json)")
-    readout = rule.kernel if rule is not None else "full"
+    _check_switching(switching, rule)
+    schedule = _Schedule(switching, rule, stride, greedy, rule.kernel if rule is not None else "full", learnable,
+                         stop_on_success, stop_on_first_success)
     results, env_steps, start = [], 0, time.perf_counter()
     bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
     for lo in range(0, len(specs), batch_size):
         group = specs[lo: lo + batch_size]
         generator = torch.Generator(device=policy.device).manual_seed(int(seed) * 1_000_003 + group[0].seed)
-        running = []
-        for spec in group:
-            env = make_env(spec)
-            frame = env.reset(spec.seed)
-            actor = make_actor(spec, env) if make_actor is not None else None
-            running.append(_Running(spec, env, policy, frame, switching, rule, actor))
-        horizon = max(r.env.max_steps for r in running)
-        for t in range(horizon):
-            live = [r for r in running if t < r.env.max_steps and not r.finished]
-            if not live:
-                break
-            need = [r for r in live if not r.pending]
-            ask = [r for r in need if r.reads_scores()]
-            if ask:
-                _query(policy, ask, stride, greedy, generator, readout, learnable)
-            for r in need:
-                if not r.reads_scores():   # scripted control, no switch left to decide: the policy is not asked
-                    r.pending = [({}, None)] * stride
-            switched = []
-            for r in live:
-                r.action, score = r.pending.pop(0)
-                r.scores.append(float("nan") if score is None else score)
-                if r.switcher is not None:
-                    fire = score is not None and r.switcher.update(score)
-                else:
-                    fire = t in r.fs_steps
-                if fire and r.env.active < len(r.spec.tasks) - 1:
-                    r.env.set_active(r.env.active + 1)
-                    r.switch_steps.append(t)
-                    switched.append(r)
-                elif fire and len(r.spec.tasks) == 1 and not r.switch_steps:
-                    r.switch_steps.append(t)  # single task: the first Complete(t) is its "done" signal
-            again = [r for r in switched if r.reads_scores()]
-            if again:  # re-query at once with the new instruction; its first readout is the switch step's
-                _query(policy, again, stride, greedy, generator, readout, learnable)
-                for r in again:
-                    r.action, _ = r.pending.pop(0)
-            for r in switched:
-                if not r.reads_scores():
-                    r.pending = []
-            for r in live:
-                frame = r.env.step(r.actor() if r.actor is not None else r.action)
-                if r.reads_scores():   # preprocessing (a JPEG round trip per frame) only for a policy to read
-                    r.observe(frame)
-                r.finished = (stop_on_success and r.env.active == len(r.spec.tasks) - 1
-                              and all(s is not None for s in r.env.first_success)) \
-                    or (stop_on_first_success and r.env.first_success[0] is not None)
-            env_steps += len(live)
+        running = _start_group(policy, group, make_env, make_actor, schedule)
+        env_steps += _run_group(policy, running, generator, schedule)
         for r in running:
             result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores))
             results.append(result)

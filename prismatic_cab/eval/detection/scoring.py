@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from prismatic_cab.completion.sampling import inverse_cdf
 from prismatic_cab.completion.targets import NO_EVENT
 from prismatic_cab.eval.detection.bank import Bank, BankEpisode, EpisodeData, read_episode
 from prismatic_cab.eval.exported.policy import EvalPolicy
@@ -60,12 +61,8 @@ def bpt_uniforms(seed: int, recording: str, length: int) -> np.ndarray:
 
 
 def draw_from_posterior(probs: torch.Tensor, uniforms: torch.Tensor, greedy: bool) -> torch.Tensor:
-    """(B, |Y|) posteriors -> (B,) ids: argmax, or the inverse CDF at ``uniforms``."""
-    if greedy:
-        return probs.argmax(-1)
-    cdf = probs.double().cumsum(-1)
-    ids = (cdf < uniforms.double()[:, None] * cdf[:, -1:]).sum(-1)
-    return ids.clamp_max(probs.shape[-1] - 1)
+    """(B, |Y|) posteriors -> (B,) ids: argmax, or the inverse CDF at ``uniforms`` (``completion.sampling``)."""
+    return probs.argmax(-1) if greedy else inverse_cdf(probs, uniforms)
 
 
 @dataclass

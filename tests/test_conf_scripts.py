@@ -1,0 +1,69 @@
+"""The scripts' configs in the package (``conf.scripts``, ``conf.bench``): parsed by ``parse_cli`` as the
+scripts parse them, with their refusals naming the field, and defaults that point at files that exist."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from prismatic_cab.conf.bench import REPO_ROOT, BenchTrainConfig, GpuCheckConfig, SweepConfig
+from prismatic_cab.conf.experiment import parse_cli
+from prismatic_cab.conf.scripts import (
+    BuildBankConfig,
+    DemoConfig,
+    EvalExpertsConfig,
+    PlotConfig,
+    StudyCliConfig,
+)
+
+
+def test_the_study_cli_keeps_its_three_flags():
+    cfg = parse_cli(StudyCliConfig, ["--preset", "smoke", "--out", "runs/s", "--publish", "docs/x.md"])
+    assert (cfg.preset, cfg.out, cfg.publish) == ("smoke", "runs/s", "docs/x.md")
+    assert parse_cli(StudyCliConfig, ["--preset=full", "--out=runs/f"]).publish == ""
+    with pytest.raises(ValueError, match="preset: expected a study preset"):
+        parse_cli(StudyCliConfig, ["--out", "runs/s"])
+    with pytest.raises(ValueError, match="out: expected a study folder"):
+        parse_cli(StudyCliConfig, ["--preset", "smoke"])
+
+
+def test_run_study_refuses_an_unknown_preset_before_making_its_folder(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_study_cli", REPO_ROOT / "vla_scripts" / "run_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    with pytest.raises(ValueError, match=r"preset: expected one of \['smoke'"):
+        module.main(["--preset", "nope", "--out", str(tmp_path / "study")])
+    assert not (tmp_path / "study").exists()
+
+
+def test_build_bank_refusals_name_the_field():
+    assert parse_cli(BuildBankConfig, ["--out", "b"]).behaviour == ["expert:0.0", "expert:0.3", "expert:0.6"]
+    with pytest.raises(ValueError, match="split"):
+        parse_cli(BuildBankConfig, ["--out", "b", "--split", "train"])
+    with pytest.raises(ValueError, match="seal: expected false with --index_recordings true"):
+        parse_cli(BuildBankConfig, ["--out", "b", "--seal", "true", "--index_recordings", "true"])
+
+
+def test_plot_and_sweep_and_bench_refusals_name_the_field():
+    with pytest.raises(ValueError, match="out: expected a PNG path"):
+        PlotConfig(run_dirs=["a", "b"])
+    with pytest.raises(ValueError, match="models"):
+        SweepConfig(out="s", data={"v": "a"}, data_112={"v": "b"}, dev_shards="d", dev_shards_112="e",
+                    models=["huge"])
+    with pytest.raises(ValueError, match="size: expected one of"):
+        BenchTrainConfig(size="huge")
+
+
+def test_default_paths_are_the_repositorys_configs():
+    for path in (BenchTrainConfig().model_config, DemoConfig().model_config, GpuCheckConfig().memory_config):
+        assert Path(path).is_file() and Path(path).parent == REPO_ROOT / "configs"
+
+
+def test_eval_experts_defaults_to_every_testbed_task_and_composite():
+    from prismatic_cab.sim import COMPOSITES, TASKS
+
+    cfg = EvalExpertsConfig()
+    assert cfg.tasks == list(TASKS) and cfg.composites == [">".join(k) for k in COMPOSITES]

@@ -17,11 +17,12 @@ from pathlib import Path
 
 import pytest
 
+from prismatic_cab.eval.core.results import E1Results
 from prismatic_cab.study import pipeline
 from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict, paired_against_constant
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, publish, scripted_overrun, wall_clock
+from prismatic_cab.study.report import FAILS, HOLDS, OPEN, publish
 from prismatic_cab.training.curves import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,34 +36,6 @@ def _run(out: Path) -> tuple[dict, float]:
                            "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1]), time.perf_counter() - start
-
-
-def test_verdict_rule():
-    assert better((0.2, [0.1, 0.3]), (0.6, [0.5, 0.7]), lower_is_better=True) == HOLDS
-    assert better((0.6, [0.5, 0.7]), (0.2, [0.1, 0.3]), lower_is_better=True) == FAILS
-    assert better((0.4, [0.2, 0.6]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
-    assert better((None, [None, None]), (0.5, [0.3, 0.7]), lower_is_better=False) == OPEN
-
-
-def test_scripted_claim_c_shows_premature_and_composite_sr_beside_overrun():
-    def entry(switching, overrun, premature, composite):
-        return {"export": "cab", "switching": switching, "overrun": overrun, "premature": premature,
-                "composite_sr": composite, "ci": {"overrun": [overrun, overrun], "premature": [premature, premature],
-                                                  "composite_sr": [composite, composite]}}
-    rows = scripted_overrun({"entries": [entry("fs", 1.0, 0.0, 1.0), entry("cd", 0.0, 0.75, 0.0)]})
-    row = rows["cab"]
-    assert row["verdict"] == HOLDS and row["cd"] == (0.0, [0.0, 0.0]) and row["fs"] == (1.0, [1.0, 1.0])
-    assert row["cd_premature"] == (0.75, [0.75, 0.75])   # the Overrun cut came from switching too early ...
-    assert (row["cd_composite_sr"][0], row["fs_composite_sr"][0]) == (0.0, 1.0)   # ... and cost every composite
-
-
-def test_wall_clock_spans_first_start_to_last_finish():
-    stages = {"a": {"started_at": "2026-12-14T02:00:00Z", "finished_at": "2026-12-14T02:30:00Z"},
-              "b": {"started_at": "2026-12-14T02:10:00Z", "finished_at": "2026-12-14T03:15:30Z"},
-              "c": {"started_at": "2026-12-14T02:20:00Z", "finished_at": "2026-12-14T02:40:00Z"}}
-    assert wall_clock(stages).startswith("75.5 min ")   # overlapping stages: not the sum of their seconds
-    stages["c"] = {"finished_at": "2026-12-14T02:40:00Z"}
-    assert wall_clock(stages).startswith("not known") and "for c" in wall_clock(stages)
 
 
 def test_presets_are_validated_and_name_the_field():
@@ -166,7 +139,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     assert (out / "dev_curves.png").is_file() and "dev window AUROC" in report
     assert "| one-shot F1 | Premature |" in report and "Always-fire F1 on this bank" in report
     # the learn preset's verdict on the smoke study's control scores (its stages are these same commands)
-    controls = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
+    controls = E1Results.load(out / "e1_controls" / "eval" / "results.json")
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
     verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired)
     assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] in (0.5, None)

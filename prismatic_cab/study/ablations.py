@@ -11,13 +11,14 @@ composites with the rule calibrated on the dev bank for that row (the main row's
 
 from __future__ import annotations
 
-import json
+from dataclasses import replace
 from pathlib import Path
 
+from prismatic_cab.eval.core.results import MethodId
+from prismatic_cab.eval.core.scores_io import read_scores, write_scores
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands
 from prismatic_cab.study.stages import chosen_setting, e2_command, train_all
-from prismatic_cab.util.io import atomic_write_text
 
 ABLATED = "cab"        # the method every ablation row retrains
 MAIN_ROW = "main"      # the main run's cab export: K = 20, a = 0, no scheduled sampling
@@ -44,16 +45,11 @@ def stage_ablation_exports(out: Path, p: StudyPreset) -> tuple[list[list[str]], 
 
 
 def _merge_scores(parts: list[tuple[str, Path, str]], dst: Path) -> int:
-    """Lines of ``(row, score file, method)`` renamed to ``<row>/full`` into one score file."""
-    lines = []
-    for row, path, method in parts:
-        for line in path.read_text().splitlines():
-            if line.strip():
-                rec = json.loads(line)
-                if rec["method"] == method:
-                    lines.append(json.dumps({**rec, "method": f"{row}/full"}) + "\n")
-    atomic_write_text(dst, "".join(lines))
-    return len(lines)
+    """Records of ``(row, score file, method)`` renamed to ``<row>/full`` into one score file."""
+    merged = [replace(r, method=str(MethodId(row, "full"))) for row, path, method in parts
+              for r in read_scores(path) if r.method == method]
+    write_scores(dst, merged)
+    return len(merged)
 
 
 def stage_ablation_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:

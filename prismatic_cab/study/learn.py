@@ -18,13 +18,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands, run_stage
 from prismatic_cab.study.stages import run_e1_controls, stage_banks, stage_data, stage_exports, train_all
 from prismatic_cab.training.curves import read_metrics
 
 LEARN_METHODS = ("binary", "cab")
-LEARN_ROWS = {"binary": "binary", "cab": "cab/full"}
+LEARN_ROWS = {"binary": "binary", "cab": str(MethodId("cab", "full"))}   # method -> its E1 row
 
 
 def stage_learn_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -46,34 +47,33 @@ def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
 
 def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict:
     """Paired bootstrap of ``method_row`` minus the constant control on the test bank (frozen dev rules)."""
-    from prismatic_cab.eval.core.e1 import evaluate_e1
+    from prismatic_cab.eval.core.e1 import evaluate_e1_results
     from prismatic_cab.eval.core.scores_io import read_scores
 
-    test = [r for r in read_scores(ctrl / "scores_test.jsonl") if r.method in (method_row, "control/constant")]
-    res = evaluate_e1(test, ctrl / "eval" / "calibration.json", bootstrap=bootstrap, seed=0,
-                      reference_method=method_row)
-    return res["paired"][f"{method_row} - control/constant"]
+    test = [r for r in read_scores(ctrl / "scores_test.jsonl") if r.method in (method_row, CONSTANT_CONTROL)]
+    res = evaluate_e1_results(test, ctrl / "eval" / "calibration.json", bootstrap=bootstrap, seed=0,
+                              reference_method=method_row)
+    return res.paired_of(CONSTANT_CONTROL)
 
 
-def learn_verdict(results: dict, last_dev: dict[str, dict], paired: dict[str, dict]) -> dict:
+def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[str, dict]) -> dict:
     """Per method: dev window AUROC, test metrics beside the constant control's, and whether it beats the control
     (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5)."""
-    rows = results["methods"]
-    const = rows["control/constant"]["test"]
-    out = {"always_fire_f1": results["always_fire_f1"], "n_episodes": results["n_episodes"],
-           "n_events": results["n_events"],
-           "constant": {"f1": const["f1"], "oneshot_f1": const["oneshot"]["f1"], "step_auroc": const["step_auroc"],
-                        "step_ap": const["step_ap"]}, "methods": {}}
+    const = results.row(CONSTANT_CONTROL).test
+    out = {"always_fire_f1": results.always_fire_f1, "n_episodes": results.n_episodes,
+           "n_events": results.n_events,
+           "constant": {"f1": const.f1, "oneshot_f1": const.oneshot.f1, "step_auroc": const.step_auroc,
+                        "step_ap": const.step_ap}, "methods": {}}
     for method, row_name in LEARN_ROWS.items():
-        test = rows[row_name]["test"]
+        test = results.row(row_name).test
         above = {k: paired[method][k]["ci"][0] is not None and paired[method][k]["ci"][0] > 0
                  for k in ("f1", "oneshot_f1")}
         out["methods"][method] = {
             "dev_window_auroc": last_dev[method].get("dev_window_auroc"), "dev_loss": last_dev[method].get("dev_loss"),
-            "step_auroc": test["step_auroc"], "step_ap": test["step_ap"], "f1": test["f1"],
-            "oneshot_f1": test["oneshot"]["f1"], "premature": test["oneshot"]["premature"],
+            "step_auroc": test.step_auroc, "step_ap": test.step_ap, "f1": test.f1,
+            "oneshot_f1": test.oneshot.f1, "premature": test.oneshot.premature,
             "minus_constant": {k: paired[method][k] for k in ("f1", "oneshot_f1", "step_ap")},
-            "learns": (above["f1"] or above["oneshot_f1"]) and (test["step_auroc"] or 0.0) > 0.5}
+            "learns": (above["f1"] or above["oneshot_f1"]) and (test.step_auroc or 0.0) > 0.5}
     return out
 
 
@@ -84,7 +84,7 @@ def run_learn(out: Path, p: StudyPreset) -> dict:
                        ("exports", lambda out, p: stage_exports(out, p, LEARN_METHODS)),
                        ("banks", lambda out, p: stage_banks(out, p, LEARN_METHODS)), ("e1", stage_learn_e1)):
         records[name] = run_stage(out, name, lambda body=body: body(out, p))
-    results = json.loads((out / "e1_controls" / "eval" / "results.json").read_text())
+    results = E1Results.load(out / "e1_controls" / "eval" / "results.json")
     last_dev = {}
     for m in LEARN_METHODS:
         dev = read_metrics(out / "train" / m).dev

@@ -13,8 +13,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
+from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, is_control
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
+from prismatic_cab.study.runner import StageRecord
+from prismatic_cab.study.stages import SelectionChoice, TrainRun
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
 
@@ -27,12 +31,20 @@ def _load(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def method_key(results: dict, method: str, readout: str = "full") -> str:
-    """E1 row name of a method: BPT exports get one row per readout (``cab/full``), baselines their name."""
-    for key in (f"{method}/{readout}", method):
-        if key in results["methods"]:
+def _load_e1(path: Path) -> E1Results:
+    return E1Results.from_json(_load(path), str(path))
+
+
+def _load_e2(path: Path) -> E2Results:
+    return E2Results.from_json(_load(path), str(path))
+
+
+def method_key(results: E1Results, method: str, readout: str = "full") -> MethodId:
+    """E1 row of a method: BPT exports get one row per readout (``cab/full``), baselines their name."""
+    for key in (MethodId(method, readout), MethodId(method)):
+        if str(key) in results.methods:
             return key
-    raise KeyError(f"report: E1 results have no row for method {method!r} (rows: {sorted(results['methods'])})")
+    raise KeyError(f"report: E1 results have no row for method {method!r} (rows: {sorted(results.methods)})")
 
 
 def _pct(x) -> str:
@@ -63,12 +75,17 @@ def _all(verdicts: list[str]) -> str:
     return FAILS if FAILS in verdicts else OPEN
 
 
-def _metric(e1: dict, key: str, metric: str) -> tuple:
-    row = e1["methods"][key]
-    return row["test"].get(metric), row.get("ci", {}).get(metric)
+def _metric(e1: E1Results, key: MethodId | str, metric: str) -> tuple:
+    row = e1.row(key)
+    return row.test.value(metric), row.ci_of(metric)
 
 
-def claims(e1: dict, e2: dict) -> list[dict]:
+def _e2_cell(e2: E2Results, export: str, switching: str, metric: str) -> tuple:
+    e = e2.entry(export, switching)
+    return (None, None) if e is None else e.cell(metric)
+
+
+def claims(e1: E1Results, e2: E2Results) -> list[dict]:
     out = []
     when = method_key(e1, "cab_when")
     others = [method_key(e1, m) for m in METHODS if m != "cab_when"]
@@ -79,11 +96,8 @@ def claims(e1: dict, e2: dict) -> list[dict]:
     vs = [better(_metric(e1, full, "f1"), _metric(e1, k, "f1"), lower_is_better=False) for k in ablated]
     out.append({"claim": "(b) the full kernel beats before-only and after-only on E1 F1", "verdict": _all(vs),
                 "numbers": "; ".join(f"{k} {_ci(*_metric(e1, k, 'f1'))}" for k in [full, *ablated])})
-    entries = {(e["export"], e["switching"]): e for e in e2["entries"]}
-
     def e2m(export, switching, metric):
-        e = entries.get((export, switching))
-        return (None, None) if e is None else (e.get(metric), e.get("ci", {}).get(metric))
+        return _e2_cell(e2, export, switching, metric)
     vs = [better(e2m(m, "cd", "overrun"), e2m(m, "fs", "overrun"), lower_is_better=True) for m in BPT_METHODS]
     out.append({"claim": "(c) CD cuts Overrun against FS", "verdict": _all(vs),
                 "numbers": "; ".join(f"{m} {s.upper()} {_ci(*e2m(m, s, 'overrun'))}" for m in BPT_METHODS
@@ -98,28 +112,28 @@ def claims(e1: dict, e2: dict) -> list[dict]:
     return out
 
 
-def scripted_overrun(results: dict) -> dict[str, dict]:
+def scripted_overrun(results: E2Results) -> dict[str, dict]:
     """Per export: Overrun (value, CI) under FS and CD with scripted control, and whether CD cuts it; with CD's
     Premature and both Composite-SRs beside it (an Overrun cut by switching too early is not a better switch)."""
     rows: dict[str, dict] = {}
-    for e in results["entries"]:
-        cells = {m: (e.get(m), e.get("ci", {}).get(m)) for m in ("overrun", "premature", "composite_sr")}
-        rows.setdefault(e["export"], {})[e["switching"]] = cells
+    for e in results.entries:
+        cells = {m: e.cell(m) for m in ("overrun", "premature", "composite_sr")}
+        rows.setdefault(e.export, {})[e.switching] = cells
     return {m: {"cd": r["cd"]["overrun"], "fs": r["fs"]["overrun"], "cd_premature": r["cd"]["premature"],
                 "cd_composite_sr": r["cd"]["composite_sr"], "fs_composite_sr": r["fs"]["composite_sr"],
                 "verdict": better(r["cd"]["overrun"], r["fs"]["overrun"], lower_is_better=True)}
             for m, r in rows.items() if "fs" in r and "cd" in r}
 
 
-def learned(controls: dict) -> dict[str, dict]:
+def learned(controls: E1Results) -> dict[str, dict]:
     """Per method row: its test F1, the two controls', and "learned" / "not learned"."""
     rows = {}
-    const = _metric(controls, "control/constant", "f1")
-    for key in controls["methods"]:
-        if key.endswith("/shuffled") or key == "control/constant":
+    const = _metric(controls, CONSTANT_CONTROL, "f1")
+    for key in controls.methods:
+        if is_control(key):
             continue
         own = _metric(controls, key, "f1")
-        shuffled = _metric(controls, f"{key}/shuffled", "f1")
+        shuffled = _metric(controls, MethodId.parse(key).shuffled(), "f1")
         beats = [better(own, const, False), better(own, shuffled, False)]
         rows[key] = {"f1": own, "constant": const, "shuffled": shuffled,
                      "status": "learned" if all(b == HOLDS for b in beats) else "not learned"}
@@ -152,7 +166,7 @@ def train_stats(metrics: str | Path) -> dict:
             "last_dev": history.dev[-1] if history.dev else {}}
 
 
-def training_curves(runs: dict[str, dict], path: Path) -> None:
+def training_curves(runs: dict[str, TrainRun], path: Path) -> None:
     """Loss and BPT loss by step per method; BPT loss at position 0 vs later positions for the BPT methods."""
     import matplotlib
     matplotlib.use("Agg")
@@ -160,7 +174,7 @@ def training_curves(runs: dict[str, dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for name, run in runs.items():
-        rows = read_metrics(run["metrics"]).train
+        rows = read_metrics(run.metrics).train
         steps = [r["step"] for r in rows]
         axes[0].plot(steps, [r["loss"] for r in rows], label=name)
         head = "loss_bpt" if rows and "loss_bpt" in rows[0] else "loss_completion"
@@ -179,27 +193,26 @@ def training_curves(runs: dict[str, dict], path: Path) -> None:
     plt.close(fig)
 
 
-def _e2_rows(results: dict, cols: tuple[str, ...]) -> list[str]:
+def _e2_rows(results: E2Results, cols: tuple[str, ...]) -> list[str]:
     rows = []
-    for e in results["entries"]:
-        ci = e.get("ci", {})
-        rows.append(f"| {e['export']} | {'ON' if e.get('how') else 'OFF'} | {e['switching'].upper()} | "
-                    + " | ".join(_ci(e.get(k), ci.get(k)) for k in cols) + f" | {e.get('n_episodes')} |")
+    for e in results.entries:
+        rows.append(f"| {e.export} | {'ON' if e.how else 'OFF'} | {e.switching.upper()} | "
+                    + " | ".join(_ci(*e.cell(k)) for k in cols) + f" | {e.n_episodes} |")
     return rows
 
 
-def selection_section(choice: dict) -> list[str]:
+def selection_section(choice: SelectionChoice) -> list[str]:
     L = ["## Setting selection (select stage: the sweep method on two dev-split banks)", "",
-         f"Chosen: **{choice['setting']}** (`{' '.join(choice['overrides'])}`), by {choice['by']}.",
-         f"Selection bank 2: always-fire F1 {_pct(choice.get('always_fire_f1'))}, in-window step base rate "
-         f"{_num(choice.get('base_rate'), 3)} (the AP of a constant score).", "",
+         f"Chosen: **{choice.setting}** (`{' '.join(choice.overrides)}`), by {choice.by}.",
+         f"Selection bank 2: always-fire F1 {_pct(choice.always_fire_f1)}, in-window step base rate "
+         f"{_num(choice.base_rate, 3)} (the AP of a constant score).", "",
          "| setting | step AP | step AUROC | one-shot F1 | F1 | calibration-bank F1 | samples/s | training loop s |",
          "|---|---|---|---|---|---|---|---|"]
-    for name, row in choice["f1"].items():
-        t = train_stats(choice["training"][name]["metrics"])
-        L.append(f"| {name} | {_num(row.get('step_ap'), 3)} | {_num(row.get('step_auroc'), 3)} | "
-                 f"{_ci(row.get('oneshot_f1'), row.get('oneshot_f1_ci'))} | {_ci(row['f1'], row['ci'])} | "
-                 f"{_pct(row.get('dev_f1'))} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
+    for name, row in choice.f1.items():
+        t = train_stats(TrainRun.from_json(choice.training[name], f"select: training.{name}").metrics)
+        L.append(f"| {name} | {_num(row.step_ap, 3)} | {_num(row.step_auroc, 3)} | "
+                 f"{_ci(row.oneshot_f1, row.oneshot_f1_ci)} | {_ci(row.f1, row.ci)} | "
+                 f"{_pct(row.dev_f1)} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
     return L + [""]
 
 
@@ -207,7 +220,7 @@ def _num(x, digits: int = 1) -> str:
     return "n/a" if x is None else f"{x:.{digits}f}"
 
 
-def training_section(train: dict) -> list[str]:
+def training_section(train: dict[str, TrainRun]) -> list[str]:
     L = ["## Training (the six methods, same data, steps and seed; curves: [training_curves.png](training_curves.png))",
          "", "BPT loss by chunk position: position 0 is read at START (frames and instruction only); with How-ON, "
          "positions 1-5 also see the teacher-forced BPT token of the step before. Samples/s: median over log "
@@ -217,7 +230,7 @@ def training_section(train: dict) -> list[str]:
          "| method | steps | training loop s | samples/s | final loss | completion-head loss | BPT acc "
          "| BPT loss pos 0 | BPT loss pos 1-5 | dev loss | dev window AUROC |", "|---" * 11 + "|"]
     for m in METHODS:
-        t = train_stats(train[m]["metrics"])
+        t = train_stats(train[m].metrics)
         last = t["last"]
         p0, later = position_split(last)
         L.append(f"| {m} | {last.get('step')} | {_num(t['train_seconds'])} | {_num(t['samples_per_s'])} | "
@@ -232,18 +245,16 @@ def ablation_section(out: Path, p) -> list[str]:
     """The paper's ablations (ii) K and (iii) jitter and the scheduled-sampling row: E1 and E2 with 95% CIs."""
     from prismatic_cab.study.ablations import MAIN_ROW
 
-    e1 = _load(out / "ablations" / "e1" / "eval" / "results.json")
-    e2 = {MAIN_ROW: next((e for e in _load(out / "e2" / "results.json")["entries"]
-                          if e["export"] == "cab" and e["switching"] == "cd"), None)}
+    e1 = _load_e1(out / "ablations" / "e1" / "eval" / "results.json")
+    e2: dict[str, E2Entry | None] = {MAIN_ROW: _load_e2(out / "e2" / "results.json").entry("cab", "cd")}
     for row, _ in p.ablations:
-        e2[row] = next(iter(_load(out / "ablations" / "e2" / row / "results.json")["entries"]), None)
+        e2[row] = next(iter(_load_e2(out / "ablations" / "e2" / row / "results.json").entries), None)
 
     def cells(row: str) -> str:
-        k = f"{row}/full"
-        e = e2.get(row) or {}
+        k, e = MethodId(row, "full"), e2.get(row)
+        composite, sr2 = (e.cell("composite_sr"), e.cell("sr2_given_1")) if e else ((None, None), (None, None))
         return (f"{_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
-                f"{_ci(e.get('composite_sr'), e.get('ci', {}).get('composite_sr'))} | "
-                f"{_ci(e.get('sr2_given_1'), e.get('ci', {}).get('sr2_given_1'))} |")
+                f"{_ci(*composite)} | {_ci(*sr2)} |")
     overrides = {row: " ".join(args) for row, args in p.ablations}
     L = ["## Ablations (the `cab` method retrained per row; E1 test bank, E2 composites under CD)", "",
          "Rows are paired on the same banks and E2 seeds; `main` is the study's `cab` run (K = 20, a = 0, "
@@ -254,124 +265,172 @@ def ablation_section(out: Path, p) -> list[str]:
     return L + [""]
 
 
-def wall_clock(stages: dict[str, dict]) -> str:
+def wall_clock(stages: dict[str, StageRecord]) -> str:
     """First stage's start to the last stage's finish (UTC marker times), or why it is not known."""
     from datetime import datetime
 
-    missing = [k for k, s in stages.items() if s.get("started_at") is None or s.get("finished_at") is None]
+    missing = [k for k, s in stages.items() if s.started_at is None or s.finished_at is None]
     if not stages or missing:
         return f"not known (no start/finish time recorded for {', '.join(missing) or 'any stage'})"
     parse = lambda t: datetime.strptime(t, "%Y-%m-%dT%H:%M:%SZ")  # noqa: E731
-    first = min(parse(s["started_at"]) for s in stages.values())
-    last = max(parse(s["finished_at"]) for s in stages.values())
+    first = min(parse(s.started_at) for s in stages.values())
+    last = max(parse(s.finished_at) for s in stages.values())
     return (f"{(last - first).total_seconds() / 60:.1f} min from the first stage's start to the last one's finish "
             "(includes any pause between invocations of a resumed run)")
 
 
-def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None) -> dict:
-    e1, e2 = _load(out / "e1" / "results.json"), _load(out / "e2" / "results.json")
-    controls = _load(out / "e1_controls" / "eval" / "results.json")
-    status = learned(controls)
-    verdicts = claims(e1, e2)
-    groups = e1.get("groups", [])
+def _header(out: Path, command: str, commit: str, stages: dict[str, StageRecord]) -> list[str]:
+    """Title, provenance and the wall time per stage."""
     L = [f"# Testbed study ({out.name})", "",
          f"- command: `{command}`", f"- git commit: `{commit}`",
          "- configuration: [study_config.json](study_config.json)",
-         f"- stage seconds summed: {sum(s['seconds'] for s in stages.values()):.1f} s (stages overlap; see the "
+         f"- stage seconds summed: {sum(s.seconds for s in stages.values()):.1f} s (stages overlap; see the "
          "start and finish times below)", f"- wall clock: {wall_clock(stages)}", "",
          "## Wall time per stage", "",
          "Stages run side by side where their inputs allow (2 cores); seconds are the stage's last invocation "
          "(a stage resumed after a stop counts only its last part; the trainings' own loop times are in the "
          "training table).", "", "| stage | started (UTC) | finished (UTC) | seconds | this run |",
          "|---|---|---|---|---|"]
-    L += [f"| {k} | {s.get('started_at', 'n/a')} | {s.get('finished_at', 'n/a')} | {s['seconds']:.1f} | "
-          f"{'skipped (done marker)' if s.get('skipped') else 'ran'} |" for k, s in stages.items()]
-    L += ["", *selection_section(stages["select"]["summary"])]
-    train = {m: stages["train"]["summary"][m] for m in METHODS}
+    return L + [f"| {k} | {_or_na(s.started_at)} | {_or_na(s.finished_at)} | {s.seconds:.1f} | "
+                f"{'skipped (done marker)' if s.skipped else 'ran'} |" for k, s in stages.items()]
+
+
+def _or_na(x) -> str:
+    return "n/a" if x is None else str(x)
+
+
+def _training_part(out: Path, stages: dict[str, StageRecord]) -> list[str]:
+    """The training table, with the training (and, when the trainings had them, dev) curves plotted beside it."""
+    train = {m: TrainRun.from_json(stages["train"].summary[m], f"stage train: summary.{m}") for m in METHODS}
     training_curves(train, out / "training_curves.png")
-    if any(read_metrics(r["metrics"]).dev for r in train.values()):
-        plot_runs({m: Path(r["metrics"]).parent for m, r in train.items()}, out / "dev_curves.png", "minutes",
+    if any(read_metrics(r.metrics).dev for r in train.values()):
+        plot_runs({m: Path(r.metrics).parent for m, r in train.items()}, out / "dev_curves.png", "minutes",
                   "the six methods: training and held-out dev curves")
-    L += training_section(train)
-    L += ["## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
-          "|---|" + "---|" * len(groups)]
-    for split, b in stages["banks"]["summary"].items():
+    return training_section(train)
+
+
+def bank_section(banks: dict, groups: list[str]) -> list[str]:
+    """Event rates per group of the dev and test banks (the banks stage's summary)."""
+    L = ["## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
+         "|---|" + "---|" * len(groups)]
+    for split, b in banks.items():
         rates = b["event_rate_per_group"]
         L.append(f"| {split} ({b['episodes']} episodes) | " + " | ".join(
             f"{rates[g]['events']}/{rates[g]['episodes']} ({_pct(rates[g]['event_rate'])}%)" if g in rates else "-"
             for g in groups) + " |")
-    L += ["", "## E1 (Table 1): six methods, test bank, 95% hierarchical-bootstrap CIs (percent)", "",
-          f"Always-fire F1 on this bank: {_pct(e1.get('always_fire_f1'))} (2E / (2E + N): the paper's F1 floor). "
-          "One-shot F1 reads each episode's first trigger only (Premature: first trigger before t* - 20, of the "
-          "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate).", "",
-          "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | one-shot F1 | Premature "
-          "| step AUROC | step AP | vs controls |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+    return L
+
+
+def e1_section(e1: E1Results, status: dict[str, dict]) -> list[str]:
+    """Table 1 of the six methods with their controls' verdict, then the readout ablation of ``cab``."""
+    groups = e1.groups
+    L = ["", "## E1 (Table 1): six methods, test bank, 95% hierarchical-bootstrap CIs (percent)", "",
+         f"Always-fire F1 on this bank: {_pct(e1.always_fire_f1)} (2E / (2E + N): the paper's F1 floor). "
+         "One-shot F1 reads each episode's first trigger only (Premature: first trigger before t* - 20, of the "
+         "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate).", "",
+         "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | one-shot F1 | Premature "
+         "| step AUROC | step AP | vs controls |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
     for m in METHODS:
         k = method_key(e1, m)
-        test = e1["methods"][k]["test"]
-        gf1, oneshot = test.get("group_f1", {}), test.get("oneshot", {})
-        oneshot_ci = e1["methods"][k]["ci"].get("oneshot_f1")
+        row = e1.row(k)
+        test = row.test
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
-                 + "/".join(_pct(gf1.get(g)) for g in groups)
-                 + f" | {_ci(*_metric(e1, k, 'r_worst'))} | {_ci(oneshot.get('f1'), oneshot_ci)}"
-                 f" | {oneshot.get('premature', 'n/a')}/{test['tp'] + test['fn']} | {_num(test.get('step_auroc'), 3)}"
-                 f" | {_num(test.get('step_ap'), 3)} | {status.get(k, {}).get('status', 'n/a')} |")
+                 + "/".join(_pct(test.group_f1.get(g)) for g in groups)
+                 + f" | {_ci(*_metric(e1, k, 'r_worst'))} | {_ci(test.oneshot.f1, row.ci_of('oneshot_f1'))}"
+                 f" | {test.oneshot.premature}/{test.n_events} | {_num(test.step_auroc, 3)}"
+                 f" | {_num(test.step_ap, 3)} | {status.get(str(k), {}).get('status', 'n/a')} |")
     L += ["", "## Readout ablation (the `cab` export)", "", "| readout | F1 | False Completion | R_worst |",
           "|---|---|---|---|"]
     for r in BPT_READOUTS:
         k = method_key(e1, "cab", r)
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
                  f"{_ci(*_metric(e1, k, 'r_worst'))} |")
-    pos0 = _load(out / "e1_position0" / "results.json")
-    L += ["", "## Detection at chunk position 0 (BPT methods; the position-0 readout held over each stride-4 chunk)",
-          "", "| method | F1, deployed stream | F1, position 0 | False Completion, deployed "
-          "| False Completion, pos 0 |",
-          "|---|---|---|---|---|"]
+    return L
+
+
+def position0_section(e1: E1Results, pos0: E1Results) -> list[str]:
+    L = ["", "## Detection at chunk position 0 (BPT methods; the position-0 readout held over each stride-4 chunk)",
+         "", "| method | F1, deployed stream | F1, position 0 | False Completion, deployed "
+         "| False Completion, pos 0 |",
+         "|---|---|---|---|---|"]
     for m in BPT_METHODS:
         k = method_key(e1, m)
         L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(pos0, k, 'f1'))} | "
                  f"{_ci(*_metric(e1, k, 'false_completion'))} | {_ci(*_metric(pos0, k, 'false_completion'))} |")
-    L += ["", "Full E1 table as written by evaluate.py: [e1/table.md](e1/table.md).", "",
-          "## Controls (E1 from score files: constant score, each method's scores shuffled across episodes)", "",
-          "| method | F1 | constant F1 | shuffled F1 | status |", "|---|---|---|---|---|"]
+    return L
+
+
+def controls_section(status: dict[str, dict]) -> list[str]:
+    L = ["", "Full E1 table as written by evaluate.py: [e1/table.md](e1/table.md).", "",
+         "## Controls (E1 from score files: constant score, each method's scores shuffled across episodes)", "",
+         "| method | F1 | constant F1 | shuffled F1 | status |", "|---|---|---|---|---|"]
     for k, row in status.items():
         L.append(f"| {k} | {_ci(*row['f1'])} | {_ci(*row['constant'])} | {_ci(*row['shuffled'])} | {row['status']} |")
-    L += ["", "## E2 (Table 2): When x How on composites, learned control", "",
-          "| export | How | switching | Composite-SR | SR_{2|1} | Premature | Overrun | episodes |",
-          "|---|---|---|---|---|---|---|---|"]
+    return L
+
+
+def e2_sections(e2: E2Results, e2_single: E2Results, scripted: E2Results, n_single: object) -> list[str]:
+    """Table 2 (learned control), Single-SR and the scripted-control E2."""
+    L = ["", "## E2 (Table 2): When x How on composites, learned control", "",
+         "| export | How | switching | Composite-SR | SR_{2|1} | Premature | Overrun | episodes |",
+         "|---|---|---|---|---|---|---|---|"]
     L += _e2_rows(e2, ("composite_sr", "sr2_given_1", "premature", "overrun"))
     L += ["", "E2 table as written by evaluate.py: [e2/table.md](e2/table.md).", "",
-          f"## E2 Single-SR, learned control, {stages['e2_single']['summary'].get('tasks')} single tasks", "",
+          f"## E2 Single-SR, learned control, {n_single} single tasks", "",
           "| export | How | switching | Single-SR | episodes |", "|---|---|---|---|---|"]
-    L += _e2_rows(_load(out / "e2_single" / "results.json"), ("single_sr",))
+    L += _e2_rows(e2_single, ("single_sr",))
     L += ["", "Per-task episodes: [e2_single/episodes.jsonl](e2_single/episodes.jsonl).", "",
           "## E2 with scripted control (beyond the paper: the expert acts, each method's wrapper switches)", "",
           "Under FS nothing reads the scores: the FS rows are the same expert episodes for every method.", "",
           "| export | How | switching | Composite-SR | Premature | Overrun | Hit-in-window | episodes |",
           "|---|---|---|---|---|---|---|---|"]
-    L += _e2_rows(_load(out / "e2_scripted" / "results.json"), ("composite_sr", "premature", "overrun", "hit"))
-    if preset is not None and preset.ablations:
-        L += ["", *ablation_section(out, preset)]
-    L += ["", "## Audit (the `cab` export, `cab/full` rule on the test bank)", ""]
-    plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
-    cases = stages["audit"]["summary"].get("cases", {})
+    return L + _e2_rows(scripted, ("composite_sr", "premature", "overrun", "hit"))
+
+
+def audit_section(out: Path, cases: dict) -> list[str]:
+    L = ["", "## Audit (the `cab` export, `cab/full` rule on the test bank)", ""]
     for case, episode in cases.items():
         name = f"audit_{episode.replace('/', '_')}.png" if episode else None
         L.append(f"- {case.replace('_', ' ')}: " + (f"[{episode}](audit/{name})" if name else
                                                     "no such test episode under the frozen rule"))
-    L += ["- reliability: [audit/reliability.png](audit/reliability.png) ([json](audit/reliability.json))", "",
-          "## Claims (judged from the CIs: overlap = inconclusive)", ""]
+    return L + ["- reliability: [audit/reliability.png](audit/reliability.png) ([json](audit/reliability.json))"]
+
+
+def claims_section(verdicts: list[dict], scripted: E2Results) -> list[str]:
+    L = ["", "## Claims (judged from the CIs: overlap = inconclusive)", ""]
     L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})" for c in verdicts]
-    scripted = scripted_overrun(_load(out / "e2_scripted" / "results.json"))
     L += ["", "Claim (c) again under scripted control (the expert acts, so Overrun measures the switch alone; beyond "
           "the paper, same rule):", ""]
     L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}** (CD Premature "
           f"{_ci(*row['cd_premature'])}; Composite-SR CD {_ci(*row['cd_composite_sr'])} vs FS "
-          f"{_ci(*row['fs_composite_sr'])})" for m, row in scripted.items()]
+          f"{_ci(*row['fs_composite_sr'])})" for m, row in scripted_overrun(scripted).items()]
+    return L
+
+
+def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None) -> dict:
+    """``out/report.md`` from the stages' results files and their markers (``stages``: ``run_stage``'s records)."""
+    records = {k: StageRecord.from_json(s, f"stage {k}") for k, s in stages.items()}
+    e1, e2 = _load_e1(out / "e1" / "results.json"), _load_e2(out / "e2" / "results.json")
+    status = learned(_load_e1(out / "e1_controls" / "eval" / "results.json"))
+    verdicts = claims(e1, e2)
+    scripted = _load_e2(out / "e2_scripted" / "results.json")
+    L = _header(out, command, commit, records)
+    L += ["", *selection_section(SelectionChoice.from_json(records["select"].summary, "stage select: summary"))]
+    L += _training_part(out, records)
+    L += bank_section(records["banks"].summary, e1.groups)
+    L += e1_section(e1, status)
+    L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
+    L += controls_section(status)
+    L += e2_sections(e2, _load_e2(out / "e2_single" / "results.json"), scripted,
+                     records["e2_single"].summary.get("tasks"))
+    if preset is not None and preset.ablations:
+        L += ["", *ablation_section(out, preset)]
+    plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
+    L += audit_section(out, records["audit"].summary.get("cases", {}))
+    L += claims_section(verdicts, scripted)
     L.append("")
-    text = "\n".join(L)
-    atomic_write_text(out / "report.md", text)
+    atomic_write_text(out / "report.md", "\n".join(L))
     return {"report": str(out / "report.md"), "claims": {c["claim"]: c["verdict"] for c in verdicts},
             "not_learned": [k for k, r in status.items() if r["status"] == "not learned"], "plots": plots}
 

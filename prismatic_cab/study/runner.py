@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from prismatic_cab.util.io import atomic_write_text
@@ -90,21 +91,57 @@ def _now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
+@dataclass(frozen=True)
+class StageRecord:
+    """A stage's done-marker ``DIR/<stage>/.done``: its commands, UTC start and finish, seconds and summary.
+
+    ``skipped`` is not in the marker: it says whether this invocation found the marker (True) or ran the
+    stage (False); None for a record read from a marker alone."""
+
+    stage: str
+    command: list[str]
+    started_at: str | None
+    finished_at: str | None
+    seconds: float
+    summary: dict
+    skipped: bool | None = None
+
+    def to_json(self) -> dict:
+        """The marker's content (no ``skipped``)."""
+        return {"stage": self.stage, "command": self.command, "started_at": self.started_at,
+                "finished_at": self.finished_at, "seconds": self.seconds, "summary": self.summary}
+
+    def as_run(self) -> dict:
+        """The marker plus ``skipped``: what ``run_stage`` returns to the CLI."""
+        return {**self.to_json(), "skipped": self.skipped}
+
+    @classmethod
+    def from_json(cls, d: object, where: str) -> StageRecord:
+        """A marker (or ``as_run``'s dict); markers of older studies may lack the start and finish times."""
+        missing = [k for k in ("stage", "command", "seconds", "summary") if not isinstance(d, dict) or k not in d]
+        if missing:
+            raise StageError(f"{where}: missing field {missing[0]!r} (a stage marker has stage, command, "
+                             f"started_at, finished_at, seconds and summary)")
+        return cls(d["stage"], d["command"], d.get("started_at"), d.get("finished_at"), d["seconds"], d["summary"],
+                   d.get("skipped"))
+
+
 def run_stage(out: Path, stage: str, body: Callable[[], tuple[list[list[str]], dict]]) -> dict:
-    """Run ``body`` (returns its commands and summary) unless ``DIR/<stage>/.done`` exists; the marker."""
+    """Run ``body`` (returns its commands and summary) unless ``DIR/<stage>/.done`` exists; the marker
+    (``StageRecord.as_run``)."""
     marker = done_marker(out, stage)
     if marker.exists():
-        record = json.loads(marker.read_text())
-        print(f"== {stage}: done ({record['seconds']:.1f}s when run), skipped", flush=True)
-        return {**record, "skipped": True}
+        record = replace(StageRecord.from_json(json.loads(marker.read_text()), str(marker)), skipped=True)
+        print(f"== {stage}: done ({record.seconds:.1f}s when run), skipped", flush=True)
+        return record.as_run()
     print(f"== {stage}", flush=True)
     start, started_at = time.perf_counter(), _now()
     commands, summary = body()
-    record = {"stage": stage, "command": [" ".join(c) for c in commands], "started_at": started_at,
-              "finished_at": _now(), "seconds": round(time.perf_counter() - start, 2), "summary": summary}
-    atomic_write_text(marker, json.dumps(record, indent=1))
-    print(f"   {stage} done in {record['seconds']:.1f}s", flush=True)
-    return {**record, "skipped": False}
+    record = StageRecord(stage, [" ".join(c) for c in commands], started_at, _now(),
+                         round(time.perf_counter() - start, 2), summary, skipped=False)
+    atomic_write_text(marker, json.dumps(record.to_json(), indent=1))
+    print(f"   {stage} done in {record.seconds:.1f}s", flush=True)
+    return record.as_run()
 
 
 def listing(items) -> str:

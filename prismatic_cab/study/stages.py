@@ -3,18 +3,119 @@
 Why one module of thin bodies: every stage is a call of a real entrypoint (``train.py``, ``export.py``,
 ``build_bank.py``, ``evaluate.py``) with the preset's sizes, so what a stage did can be re-run by hand
 from its marker; the only logic here is choosing inputs (the selected setting, the audit episodes).
+Summaries that other stages or the report read back are typed here (``TrainRun``, ``SelectionChoice``); the
+E1 and E2 results they read are ``eval.core.results.E1Results`` and ``eval.closed_loop.e2_types.E2Results``.
 """
 
 from __future__ import annotations
 
 import json
 import random
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
+from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, MethodResult
+from prismatic_cab.eval.core.scores_io import group_by_method, read_scores, write_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS, SWEEP_METHOD, StudyPreset
 from prismatic_cab.study.runner import CONFIGS, PY, SCRIPTS, THREADS, StageError, listing, run_commands
 from prismatic_cab.util.io import atomic_write_text
+
+
+@dataclass(frozen=True)
+class TrainRun:
+    """One finished training in a stage's summary: its run dir, last step and log values, and its metrics file."""
+
+    run_dir: str
+    step: int | None
+    loss: float | None
+    samples_per_s: float | None
+    bpt_accuracy: float | None
+    wall_seconds: float | None
+    metrics: str
+
+    FIELDS = ("run_dir", "step", "loss", "samples_per_s", "bpt_accuracy", "wall_seconds", "metrics")
+
+    @classmethod
+    def of(cls, run_dir: Path) -> TrainRun:
+        """From the run's ``.done`` marker (train.py's last summary line)."""
+        summary = json.loads((run_dir / ".done").read_text())["summary"]
+        last = summary.get("last", {})
+        return cls(str(run_dir), summary.get("step"), last.get("loss"), last.get("samples_per_s"),
+                   last.get("bpt_accuracy"), summary.get("wall_seconds"), str(run_dir / "metrics.jsonl"))
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self.FIELDS}
+
+    @classmethod
+    def from_json(cls, d: object, where: str) -> TrainRun:
+        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
+        if missing:
+            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        return cls(*(d[k] for k in cls.FIELDS))
+
+
+@dataclass(frozen=True)
+class SettingScore:
+    """One sweep setting's detection on selection bank 2 (its full readout's E1 row)."""
+
+    step_ap: float | None
+    step_ap_ci: list | None
+    step_auroc: float | None
+    oneshot_f1: float | None
+    oneshot_f1_ci: list | None
+    f1: float | None
+    ci: list | None
+    dev_f1: float | None
+
+    FIELDS = ("step_ap", "step_ap_ci", "step_auroc", "oneshot_f1", "oneshot_f1_ci", "f1", "ci", "dev_f1")
+
+    @classmethod
+    def of(cls, row: MethodResult) -> SettingScore:
+        return cls(row.test.step_ap, row.ci_of("step_ap"), row.test.step_auroc, row.test.oneshot.f1,
+                   row.ci_of("oneshot_f1"), row.test.f1, row.ci_of("f1"), row.dev.get("f1"))
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self.FIELDS}
+
+    @classmethod
+    def from_json(cls, d: object, where: str) -> SettingScore:
+        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
+        if missing:
+            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        return cls(*(d[k] for k in cls.FIELDS))
+
+
+@dataclass(frozen=True)
+class SelectionChoice:
+    """``select/choice.json`` (the select stage's summary): the winning setting, why, and every setting's scores."""
+
+    setting: str
+    overrides: list[str]
+    method: str
+    by: str
+    always_fire_f1: float
+    base_rate: float
+    f1: dict[str, SettingScore]   # setting -> its scores
+    training: dict                # setting -> its training run (``train_all``)
+
+    FIELDS = ("setting", "overrides", "method", "by", "always_fire_f1", "base_rate", "f1", "training")
+
+    def to_json(self) -> dict:
+        out = {k: getattr(self, k) for k in self.FIELDS}
+        out["f1"] = {name: score.to_json() for name, score in self.f1.items()}
+        return out
+
+    @classmethod
+    def from_json(cls, d: object, where: str) -> SelectionChoice:
+        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
+        if missing:
+            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        values = {k: d[k] for k in cls.FIELDS}
+        values["f1"] = {n: SettingScore.from_json(v, f"{where}: f1.{n}") for n, v in d["f1"].items()}
+        return cls(**values)
 
 
 def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -45,7 +146,7 @@ def chosen_setting(out: Path, p: StudyPreset) -> tuple[str, tuple[str, ...]]:
     path = out / "select" / "choice.json"
     if not path.exists():
         raise StageError(f"{path} is missing: the select stage must finish before the trainings")
-    name = json.loads(path.read_text())["setting"]
+    name = SelectionChoice.from_json(json.loads(path.read_text()), str(path)).setting
     return name, dict(p.sweep)[name]
 
 
@@ -80,13 +181,7 @@ def train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, 
         (by_name[name] / ".done").write_text(json.dumps({"summary": summary}))
     if todo:
         run_commands(stage, out, todo, p.parallel, on_done=mark)
-    results = {}
-    for name, _, run_dir, _ in runs:
-        summary = json.loads((run_dir / ".done").read_text())["summary"]
-        last = summary.get("last", {})
-        results[name] = {"run_dir": str(run_dir), "step": summary.get("step"), "loss": last.get("loss"),
-                         "samples_per_s": last.get("samples_per_s"), "bpt_accuracy": last.get("bpt_accuracy"),
-                         "wall_seconds": summary.get("wall_seconds"), "metrics": str(run_dir / "metrics.jsonl")}
+    results = {name: TrainRun.of(run_dir).to_json() for name, _, run_dir, _ in runs}
     return {"commands": [c for _, c in todo], "runs": results}
 
 
@@ -117,23 +212,15 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
           "--names", listing(names), "--readouts", "[full]", "--bootstrap", str(p.bootstrap),
           "--out", str(sel / "e1"), "--recalibrate", "true", *THREADS]
     run_commands("select", out, [("e1", e1)], 1)
-    results = json.loads((sel / "e1" / "results.json").read_text())
-    rows = results["methods"]
-    scores = {}
-    for n in names:
-        row = rows[f"{n}/full"]
-        scores[n] = {"step_ap": row["test"]["step_ap"], "step_ap_ci": row["ci"].get("step_ap"),
-                     "step_auroc": row["test"]["step_auroc"], "oneshot_f1": row["test"]["oneshot"]["f1"],
-                     "oneshot_f1_ci": row["ci"].get("oneshot_f1"), "f1": row["test"]["f1"], "ci": row["ci"].get("f1"),
-                     "dev_f1": row.get("dev", {}).get("f1")}
-    best = max(names, key=lambda n: (scores[n]["step_ap"] if scores[n]["step_ap"] is not None else -1.0,
-                                     -names.index(n)))
-    choice = {"setting": best, "overrides": list(dict(p.sweep)[best]), "method": SWEEP_METHOD,
-              "by": "step AP of the full readout on selection bank 2 (dev split; experts + the sweep's policies)",
-              "always_fire_f1": results["always_fire_f1"], "base_rate": rows[f"{best}/full"]["test"]["step_base_rate"],
-              "f1": scores, "training": trained["runs"]}
-    atomic_write_text(sel / "choice.json", json.dumps(choice, indent=1))
-    return [*trained["commands"], *(c for _, c in exports), *(c for _, c in banks), e1], choice
+    results = E1Results.load(sel / "e1" / "results.json")
+    scores = {n: SettingScore.of(results.row(MethodId(n, "full"))) for n in names}
+    best = max(names, key=lambda n: (scores[n].step_ap if scores[n].step_ap is not None else -1.0, -names.index(n)))
+    choice = SelectionChoice(best, list(dict(p.sweep)[best]), SWEEP_METHOD,
+                             "step AP of the full readout on selection bank 2 (dev split; experts + the sweep's "
+                             "policies)", results.always_fire_f1,
+                             results.row(MethodId(best, "full")).test.step_base_rate, scores, trained["runs"])
+    atomic_write_text(sel / "choice.json", json.dumps(choice.to_json(), indent=1))
+    return [*trained["commands"], *(c for _, c in exports), *(c for _, c in banks), e1], choice.to_json()
 
 
 def stage_train(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -162,9 +249,11 @@ def stage_banks(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -
                      "--horizon", str(p.bank_horizon)]) for split in ("dev", "test")]
     res = run_commands("banks", out, cmds, min(2, p.parallel))
     groups = sorted({t.split(":")[0] for t in p.tasks})
-    summary = {split: {"episodes": r["episodes"],
-                       "event_rate_per_group": {g: r["event_rates"][g] for g in groups if g in r["event_rates"]}}
-               for split, r in res.items()}
+    # in split order, not in the order the two parallel builds happened to finish (the report's row order)
+    summary = {split: {"episodes": res[split]["episodes"],
+                       "event_rate_per_group": {g: res[split]["event_rates"][g] for g in groups
+                                                if g in res[split]["event_rates"]}}
+               for split, _ in cmds}
     return [c for _, c in cmds], summary
 
 
@@ -192,24 +281,25 @@ def stage_e1_position0(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict
 
 def write_control_scores(src: Path, dst: Path, seed: int) -> dict:
     """``src`` score lines plus ``control/constant`` and ``<method>/shuffled`` (scores permuted across episodes)."""
-    rows = [json.loads(line) for line in src.read_text().splitlines() if line.strip()]
-    by_method: dict[str, list[dict]] = {}
-    for r in rows:
-        by_method.setdefault(r["method"], []).append(r)
-    out_rows = list(rows)
+    records = read_scores(src)
+    by_method = group_by_method(records)
+    out = list(records)
     first = next(iter(by_method.values()))
-    out_rows += [{**r, "method": "control/constant", "scores": [1.0] * len(r["scores"])} for r in first]
+    out += [replace(r, method=CONSTANT_CONTROL, scores=np.ones(len(r.scores))) for r in first]
     rng = random.Random(seed)
-    for method, mrows in by_method.items():
-        order = list(range(len(mrows)))
+    for method, recs in by_method.items():
+        order = list(range(len(recs)))
         rng.shuffle(order)
-        for r, j in zip(mrows, order):
-            donor = mrows[j]["scores"]
-            n = len(r["scores"])
-            scores = (donor + [donor[-1]] * n)[:n] if donor else [0.0] * n   # episodes may differ in length
-            out_rows.append({**r, "method": f"{method}/shuffled", "scores": scores})
-    atomic_write_text(dst, "".join(json.dumps(r) + "\n" for r in out_rows))
+        for r, j in zip(recs, order):
+            out.append(replace(r, method=MethodId.parse(method).shuffled(),
+                               scores=_fit_length(recs[j].scores, len(r.scores))))
+    write_scores(dst, out)
     return {"methods": len(by_method), "controls": len(by_method) + 1}
+
+
+def _fit_length(donor: np.ndarray, n: int) -> np.ndarray:
+    """A donor episode's scores cut, or padded with its last score, to ``n`` steps (episodes differ in length)."""
+    return donor[:n] if len(donor) >= n else np.concatenate([donor, np.full(n - len(donor), donor[-1])])
 
 
 def run_e1_controls(stage: str, out: Path, p: StudyPreset) -> tuple[list[str], dict]:

@@ -5,6 +5,15 @@ writer here becomes ``DiskFullError`` (a ``ValueError``: one ``error:`` line, ex
 file, the folder and the free space left there, after the writer has undone what it wrote (the
 temporary file removed; an append cut back to its old length, so a resume never sees half a line).
 ``disk_full`` builds the same error for other writers (the bank builder's recordings).
+
+JSON-lines files (``read_json_lines``) follow one torn-line rule. Why one: the E2 episode log cut a torn
+last line while the score reader reported it, so the same killed append meant two things. A *torn* line
+is the file's last line without its newline (an append killed mid-write: ``append_text`` writes each
+record and its newline in one call). An append-only file that a run resumes (``resumable=True``: E2's
+``episodes.jsonl``) drops it with a ``warning:`` line and cuts it off the file, so the next append starts
+a fresh line; any other reader parses it like every line (a file written by hand may lack the final
+newline), so a cut one is an error. A line that is not JSON anywhere else is always an error naming
+``file:line``. Blank lines are skipped; NaN and Infinity are not JSON here.
 """
 
 from __future__ import annotations
@@ -13,7 +22,9 @@ import errno
 import json
 import os
 import shutil
+import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
@@ -106,3 +117,38 @@ def append_text(path: str | Path, text: str) -> Path:
     finally:
         os.close(fd)
     return path
+
+
+@dataclass(frozen=True)
+class JsonLine:
+    """One decoded line of a JSON-lines file and its 1-based line number (for ``file:line`` errors)."""
+
+    number: int
+    value: object
+
+
+def _reject_constant(token: str) -> None:
+    raise ValueError(f"non-finite number {token}")
+
+
+def read_json_lines(path: str | Path, *, resumable: bool) -> list[JsonLine]:
+    """Every non-blank line of ``path`` decoded, under the torn-line rule (module docstring)."""
+    path = Path(path)
+    data = path.read_bytes()
+    lines, start = [], 0
+    for number, raw in enumerate(data.splitlines(keepends=True), start=1):
+        if resumable and not raw.endswith(b"\n"):
+            print(f"warning: {path}:{number}: a torn last line (a run killed mid-append) is dropped and cut off "
+                  f"the file; its record is redone", file=sys.stderr)
+            with open(path, "r+b") as f:
+                f.truncate(start)
+            break
+        start += len(raw)
+        if not raw.strip():
+            continue
+        try:
+            value = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+        except ValueError as e:
+            raise ValueError(f"{path}:{number}: not valid JSON ({e}); expected one JSON object per line") from None
+        lines.append(JsonLine(number, value))
+    return lines

@@ -46,14 +46,23 @@ line naming the folder and its free space; recordings of unfinished episodes are
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import shutil
 import sys
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from prismatic_cab.data.tasks import COMPOSITES, TASKS
+from prismatic_cab.eval.closed_loop.e2_types import (  # noqa: F401  (RECORD_FIELDS: re-exported)
+    RECORD_FIELDS,
+    E2Record,
+    EpisodeKey,
+    record_from_json,
+    record_to_json,
+)
 from prismatic_cab.eval.closed_loop.envs import TestbedEnv, horizon_for
 from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
 from prismatic_cab.eval.core.calibration import CalibrationFile
@@ -61,7 +70,7 @@ from prismatic_cab.eval.core.learnable_readout import LearnableReadout
 from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
-from prismatic_cab.util.io import append_text
+from prismatic_cab.util.io import append_text, read_json_lines
 
 EPISODES_FILE = "episodes.jsonl"
 REFERENCE_FILE = "reference.jsonl"
@@ -72,8 +81,6 @@ SETTINGS = ("export_sha256", "export_config_sha256", "calibration_sha256", "read
             "stride", "batch_size", "control", "expert_noise", "env")
 EXPORT_SETTINGS = ("export_sha256", "export_config_sha256")   # compared when this run evaluates the record's export
 CD_SETTINGS = ("calibration_sha256", "readout")                # read by CD episodes only (null in the others)
-#: fields every record line must have
-RECORD_FIELDS = ("key", "export", "switching", "tasks", "seed", "first_success", "settings")
 #: what an E2 run writes into its folder, and so what ``--overwrite true`` deletes (nothing else is touched)
 E2_ARTIFACTS = (EPISODES_FILE, REFERENCE_FILE, "results.json", "table.md", "speed.json", "videos")
 OVERWRITTEN = ".e2_overwritten"   # where --overwrite true keeps the old E2 files until the new run has succeeded
@@ -128,42 +135,52 @@ def resolve_task_sets(tasks: str | list) -> list[tuple[str, ...]]:
 
 def plan_episodes(name: str, switching: str, task_sets: list[tuple[str, ...]], episodes_per_task: int,
                   seed: int) -> list[EpisodeSpec]:
-    return [EpisodeSpec(f"{name}|{switching}|{'+'.join(ts)}|{i:04d}", ts, episode_seed("e2", seed, i))
+    return [EpisodeSpec(str(EpisodeKey(name, switching, ts, i)), ts, episode_seed("e2", seed, i))
             for ts in task_sets for i in range(episodes_per_task)]
 
 
-def read_finished(path: Path) -> list[dict]:
-    """Finished episode records (line i+1 is record i); a torn last line (a run killed mid-write) is cut off
-    the file. A line that is not a record with every ``RECORD_FIELDS`` field, or a key listed twice (two
-    writers appended), is refused naming ``file:line``."""
+def read_finished(path: Path) -> list[E2Record]:
+    """Finished episode records; a torn last line (a run killed mid-write) is dropped and cut off the file
+    (``util.io.read_json_lines``). A line that is not a record with every ``RECORD_FIELDS`` field, or a key
+    listed twice (two writers appended), is refused naming ``file:line``."""
     if not path.is_file():
         return []
-    data = path.read_bytes()
-    records, good, lines = [], 0, {}
-    for line in data.splitlines(keepends=True):
-        if not line.endswith(b"\n"):
-            break
-        n = len(records) + 1
+    records, lines = [], {}
+    for line in read_json_lines(path, resumable=True):
+        n = line.number
         try:
-            record = json.loads(line)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: line {n} is not JSON ({err})") from None
-        missing = [k for k in RECORD_FIELDS if not isinstance(record, dict) or k not in record]
-        if missing:
-            raise ValueError(f"{path}:{n}: not an E2 record (no {missing[0]!r} field; expected one JSON object "
-                             f"per line with {list(RECORD_FIELDS)}, as this evaluation writes them); use "
-                             f"--overwrite true to start {path.parent} afresh, or another --out")
+            record = record_from_json(line.value, f"{path}:{n}")
+        except ValueError as err:
+            raise ValueError(f"{err}; use --overwrite true to start {path.parent} afresh, or another --out") from None
         if record["key"] in lines:
             raise ValueError(f"{path}:{n}: episode {record['key']!r} is already on line {lines[record['key']]} "
                              f"(two runs appended to this folder); use --overwrite true to start {path.parent} "
                              "afresh, or another --out")
         lines[record["key"]] = n
         records.append(record)
-        good += len(line)
-    if good < len(data):
-        with open(path, "r+b") as f:
-            f.truncate(good)
     return records
+
+
+def _check_run_args(env: str, control: str, exports: list[str], names: list[str] | None) -> None:
+    if env not in ENVIRONMENTS:
+        raise ValueError(f"env: expected one of {list(ENVIRONMENTS)}, got {env!r}")
+    if control not in CONTROLS or (control == "scripted" and env != "testbed"):
+        raise ValueError(f"control: expected one of {list(CONTROLS)} ('scripted' on the testbed only), "
+                         f"got {control!r} with env {env!r}")
+    if names and len(names) != len(exports):
+        raise ValueError(f"names: {len(names)} names for {len(exports)} exports")
+
+
+def _read_identities(exports: list[str], names: list[str] | None) -> list[ExportIdentity]:
+    """Every export's identity from its manifest; two exports of one name are refused (their keys would clash)."""
+    identities = [ExportIdentity.read(e, names[i] if names else None) for i, e in enumerate(exports)]
+    taken = {}
+    for ident in identities:
+        if ident.name in taken:
+            raise ValueError(f"exports: {taken[ident.name]} and {ident.path} are both named {ident.name!r} (their "
+                             "episodes would share keys); give --names")
+        taken[ident.name] = ident.path
+    return identities
 
 
 def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, switching: list[str],
@@ -178,52 +195,41 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     ``testbed`` (videos are recorded) or ``minestudio`` (the real game; see ``minestudio_env``).
     ``overwrite`` replaces the folder's E2 files (``E2_ARTIFACTS``); they are kept until this run succeeds.
     """
-    if env not in ENVIRONMENTS:
-        raise ValueError(f"env: expected one of {list(ENVIRONMENTS)}, got {env!r}")
-    if control not in CONTROLS or (control == "scripted" and env != "testbed"):
-        raise ValueError(f"control: expected one of {list(CONTROLS)} ('scripted' on the testbed only), "
-                         f"got {control!r} with env {env!r}")
+    _check_run_args(env, control, exports, names)
     out = Path(out)
     progress = sys.stderr.isatty() if progress is None else progress
-    if names and len(names) != len(exports):
-        raise ValueError(f"names: {len(names)} names for {len(exports)} exports")
     task_sets = resolve_task_sets(tasks)
     calib = CalibrationFile.load(calibration) if calibration else None
     if "cd" in switching and calib is None:
         raise ValueError("switching 'cd' needs --calibration (the calibration.json written by --mode e1)")
-    identities = [ExportIdentity.read(e, names[i] if names else None) for i, e in enumerate(exports)]
-    taken = {}
-    for ident in identities:
-        if ident.name in taken:
-            raise ValueError(f"exports: {taken[ident.name]} and {ident.path} are both named {ident.name!r} (their "
-                             "episodes would share keys); give --names")
-        taken[ident.name] = ident.path
+    identities = _read_identities(exports, names)
     run = _RunSettings(calibration_sha256=hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
                        if calibration else None, readout=readout, horizon=horizon, seed=seed, greedy=greedy,
                        stride=stride, batch_size=batch_size, control=control, expert_noise=expert_noise, env=env,
                        switching=tuple(switching), exports={i.name: i for i in identities})
+    job = _E2Job(out, run, calib, calibration, task_sets, episodes_per_task, videos_per_task, progress)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
-        path, ref_path = out / EPISODES_FILE, out / REFERENCE_FILE
         aside = _set_aside(out) if overwrite else None
         try:
-            finished, references = read_finished(path), read_finished(ref_path)
-            for file, recs in ((path, finished), (ref_path, references)):
-                for n, record in enumerate(recs, 1):
-                    run.check(record, file, n, out)
-            result = _run_held(exports, identities, out, path, ref_path, finished, references, run, calib,
-                               calibration, task_sets, episodes_per_task, videos_per_task, progress)
+            job.resume()
+            result = job.run(exports, identities)
         except BaseException:
             if aside is not None:   # a refused (or failed) --overwrite run leaves the old results as they were
-                _remove_artifacts(out)
-                for name in E2_ARTIFACTS:
-                    if (aside / name).exists() or (aside / name).is_symlink():
-                        (aside / name).rename(out / name)
-                aside.rmdir()
+                _restore_aside(out, aside)
             raise
         if aside is not None:
             shutil.rmtree(aside)
         return result
+
+
+def _restore_aside(out: Path, aside: Path) -> None:
+    """Undo ``_set_aside``: this run's E2 files removed, the old ones moved back."""
+    _remove_artifacts(out)
+    for name in E2_ARTIFACTS:
+        if (aside / name).exists() or (aside / name).is_symlink():
+            (aside / name).rename(out / name)
+    aside.rmdir()
 
 
 def _remove_artifacts(folder: Path) -> None:
@@ -317,90 +323,154 @@ def _check_rules(exports, identities, calib, readout: str) -> None:
         _switch_rule(EvalPolicy.load(export, ident.name), export, calib, readout)
 
 
-def _run_held(exports, identities, out, path, ref_path, finished, references, run, calib, calibration, task_sets,
-              episodes_per_task, videos_per_task, progress) -> tuple[list[dict], dict]:
-    """``run_e2`` once the folder is held and every record in it matches ``run``."""
-    if calib is not None and "cd" in run.switching:
-        _check_rules(exports, identities, calib, run.readout)
-    done = {r["key"] for r in finished + references}
-    env, control, stride, greedy, seed, batch_size = run.env, run.control, run.stride, run.greedy, run.seed, \
-        run.batch_size
-    horizon, switching, readout = run.horizon, run.switching, run.readout
-    composites = [ts for ts in task_sets if len(ts) > 1]
-    make_actor = None
-    if control == "scripted":
-        from prismatic_cab.sim.experts import make_expert
+@dataclass
+class _E2Job:
+    """One E2 run inside its held folder: the records already there, and the steps that add the missing ones."""
 
-        def make_actor(spec, env):
-            return make_expert(env.env, seed=spec.seed, noise=run.expert_noise)
-    stats, requested = {}, set()
-    for export, ident in zip(exports, identities):
-        policy = EvalPolicy.load(export, ident.name)
-        if policy.weights_sha256 != ident.weights_sha256:
-            raise ValueError(f"{export}/manifest.json changed while this run started (sha256 "
-                             f"{ident.weights_sha256[:12]}... then {policy.weights_sha256[:12]}...)")
-        method = policy.method_names((readout,))[0]
-        rule = _switch_rule(policy, export, calib, readout) if calib is not None and "cd" in switching else None
-        learnable = None
-        if rule is not None and rule.kernel == "learnable":
-            learnable = LearnableReadout.from_json(calib.entry(method).learnable, f"{calibration}: methods.{method}")
-        for mode in switching:
-            specs = plan_episodes(policy.name, mode, task_sets, episodes_per_task, seed)
-            requested |= {s.key for s in specs}
-            todo = [s for s in specs if s.key not in done]
-            video_keys = {s.key for s in specs if int(s.key.rsplit("|", 1)[1]) < videos_per_task}
-            recording = {}   # key -> env of an episode whose video is not published yet
+    out: Path
+    settings: _RunSettings
+    calib: CalibrationFile | None
+    calibration: str | None
+    task_sets: list[tuple[str, ...]]
+    episodes_per_task: int
+    videos_per_task: int
+    progress: bool
+    finished: list[E2Record] = dataclasses.field(default_factory=list)
+    references: list[E2Record] = dataclasses.field(default_factory=list)
+    done: set[str] = dataclasses.field(default_factory=set)
+    requested: set[str] = dataclasses.field(default_factory=set)
+    stats: dict = dataclasses.field(default_factory=dict)
 
-            def make_env(spec, video_keys=video_keys, recording=recording):
-                made = _bare_env(env, spec, horizon)
-                if env == "testbed" and spec.key in video_keys:
-                    made.record_to(out / "videos", spec.key.replace("|", "_").replace(":", "-"))
-                    recording[spec.key] = made
-                return made
+    @property
+    def path(self) -> Path:
+        return self.out / EPISODES_FILE
 
-            def on_done(result, env, mode=mode, policy=policy, ident=ident, recording=recording):
-                env.close()
-                recording.pop(result.spec.key, None)
-                record = _record(result, policy, mode, control, run.of(ident, mode, result.spec.tasks))
-                append_text(path, json.dumps(record) + "\n")
-                finished.append(record)
+    @property
+    def ref_path(self) -> Path:
+        return self.out / REFERENCE_FILE
 
-            try:
-                _, speed = run_episodes(policy, todo, make_env, switching=mode,
-                                        rule=rule if mode == "cd" else None, stride=stride, greedy=greedy, seed=seed,
-                                        batch_size=batch_size, learnable=learnable, on_done=on_done,
-                                        make_actor=make_actor, stop_on_success=True, progress=progress)
-            except BaseException:
-                drop_unpublished_recordings(recording.values())  # no half video (nor its .tmp) stays behind
-                raise
-            stats[f"{policy.name}|{mode}"] = speed
-        if composites:  # the offline t* of each composite seed: switching OFF until sub-task 1 first succeeds
-            specs = plan_episodes(policy.name, "reference", composites, episodes_per_task, seed)
-            requested |= {s.key for s in specs}
+    def resume(self) -> None:
+        """Read the folder's records; each must match this run's settings (else refused naming file:line)."""
+        self.finished, self.references = read_finished(self.path), read_finished(self.ref_path)
+        for file, recs in ((self.path, self.finished), (self.ref_path, self.references)):
+            for n, record in enumerate(recs, 1):
+                self.settings.check(record, file, n, self.out)
+        self.done = {r["key"] for r in self.finished + self.references}
 
-            def on_reference(result, env, policy=policy, ident=ident):
-                env.close()
-                record = _record(result, policy, "off", control, run.of(ident, "off", result.spec.tasks))
-                append_text(ref_path, json.dumps(record) + "\n")
-                references.append(record)
+    def run(self, exports: list[str], identities: list[ExportIdentity]) -> tuple[list[dict], dict]:
+        """Every (export, mode) pair's missing episodes, then each export's references; the records of this run."""
+        switches = self.calib is not None and "cd" in self.settings.switching
+        if switches:
+            _check_rules(exports, identities, self.calib, self.settings.readout)
+        for export, ident in zip(exports, identities):
+            policy = _load_policy(export, ident)
+            rule = _switch_rule(policy, export, self.calib, self.settings.readout) if switches else None
+            learnable = self._learnable(policy, rule)
+            for mode in self.settings.switching:
+                self.run_mode(policy, ident, mode, rule if mode == "cd" else None, learnable)
+            self.run_references(policy, ident)
+        # the folder may also hold episodes of other exports, modes or task sets from earlier runs: report this one's
+        return with_offline_t_star([r for r in self.finished if r["key"] in self.requested],
+                                   [r for r in self.references if r["key"] in self.requested]), self.stats
 
-            _, speed = run_episodes(policy, [s for s in specs if s.key not in done],
-                                    lambda spec: _bare_env(env, spec, horizon), switching="off", stride=stride,
-                                    greedy=greedy, seed=seed, batch_size=batch_size, on_done=on_reference,
-                                    make_actor=make_actor, stop_on_first_success=True, progress=progress)
-            stats[f"{policy.name}|reference"] = speed
-    # the folder may also hold episodes of other exports, modes or task sets from earlier runs: report only this one's
-    return with_offline_t_star([r for r in finished if r["key"] in requested],
-                               [r for r in references if r["key"] in requested]), stats
+    def _learnable(self, policy: EvalPolicy, rule) -> LearnableReadout | None:
+        """The learnable readout a ``learnable`` rule reads (saved beside the rule in calibration.json)."""
+        if rule is None or rule.kernel != "learnable":
+            return None
+        method = policy.method_names((self.settings.readout,))[0]
+        return LearnableReadout.from_json(self.calib.entry(method).learnable, f"{self.calibration}: methods.{method}")
+
+    def _plan(self, policy: EvalPolicy, mode: str, task_sets: list[tuple[str, ...]]) -> list[EpisodeSpec]:
+        """This run's episodes of (policy, mode); those not yet finished are the ones to run."""
+        specs = plan_episodes(policy.name, mode, task_sets, self.episodes_per_task, self.settings.seed)
+        self.requested |= {s.key for s in specs}
+        return [s for s in specs if s.key not in self.done]
+
+    def run_mode(self, policy: EvalPolicy, ident: ExportIdentity, mode: str, rule, learnable) -> None:
+        """The missing episodes of one (export, switching mode), the first ``videos_per_task`` of a task recorded."""
+        todo = self._plan(policy, mode, self.task_sets)
+        recording = {}   # key -> env of an episode whose video is not published yet
+        on_done = partial(self._finish, policy=policy, ident=ident, mode=mode, recording=recording)
+        run = self.settings
+        try:
+            _, speed = run_episodes(policy, todo, partial(self._episode_env, recording=recording), switching=mode,
+                                    rule=rule, stride=run.stride, greedy=run.greedy, seed=run.seed,
+                                    batch_size=run.batch_size, learnable=learnable, on_done=on_done,
+                                    make_actor=self._actor_maker(), stop_on_success=True, progress=self.progress)
+        except BaseException:
+            drop_unpublished_recordings(recording.values())  # no half video (nor its .tmp) stays behind
+            raise
+        self.stats[f"{policy.name}|{mode}"] = speed
+
+    def run_references(self, policy: EvalPolicy, ident: ExportIdentity) -> None:
+        """The offline t* of each composite seed: switching OFF until sub-task 1 first succeeds."""
+        composites = [ts for ts in self.task_sets if len(ts) > 1]
+        if not composites:
+            return
+        todo, run = self._plan(policy, "reference", composites), self.settings
+        _, speed = run_episodes(policy, todo, self._bare_env, switching="off", stride=run.stride,
+                                greedy=run.greedy, seed=run.seed, batch_size=run.batch_size,
+                                on_done=partial(self._finish_reference, policy=policy, ident=ident),
+                                make_actor=self._actor_maker(), stop_on_first_success=True, progress=self.progress)
+        self.stats[f"{policy.name}|reference"] = speed
+
+    def _actor_maker(self):
+        """Scripted control: the expert acts (``make_actor(spec, env)``); learned control: None (the policy acts)."""
+        run = self.settings
+        return partial(_scripted_actor, noise=run.expert_noise) if run.control == "scripted" else None
+
+    def _bare_env(self, spec: EpisodeSpec):
+        return _bare_env(self.settings.env, spec, self.settings.horizon)
+
+    def _episode_env(self, spec: EpisodeSpec, *, recording: dict):
+        """An episode's env; the first ``videos_per_task`` of each task record a video (testbed only)."""
+        made = self._bare_env(spec)
+        key = EpisodeKey.parse(spec.key)
+        if self.settings.env == "testbed" and key.index < self.videos_per_task:
+            made.record_to(self.out / "videos", key.video_name())
+            recording[spec.key] = made
+        return made
+
+    def _finish(self, result, env, *, policy: EvalPolicy, ident: ExportIdentity, mode: str, recording: dict) -> None:
+        """A finished episode: its video published (env closed) and its record appended at once."""
+        env.close()
+        recording.pop(result.spec.key, None)
+        run = self.settings
+        record = _record(result, policy, mode, run.control, run.of(ident, mode, result.spec.tasks))
+        append_text(self.path, record_to_json(record))
+        self.finished.append(record)
+
+    def _finish_reference(self, result, env, *, policy: EvalPolicy, ident: ExportIdentity) -> None:
+        env.close()
+        run = self.settings
+        record = _record(result, policy, "off", run.control, run.of(ident, "off", result.spec.tasks))
+        append_text(self.ref_path, record_to_json(record))
+        self.references.append(record)
 
 
-def _record(result, policy: EvalPolicy, mode: str, control: str, settings: dict) -> dict:
+def _scripted_actor(spec: EpisodeSpec, env, *, noise: float):
+    """The testbed's scripted expert for one episode (``control="scripted"``)."""
+    from prismatic_cab.sim.experts import make_expert
+
+    return make_expert(env.env, seed=spec.seed, noise=noise)
+
+
+def _load_policy(export: str, ident: ExportIdentity) -> EvalPolicy:
+    """The export's policy; refused if its weights changed since this run read the manifest."""
+    policy = EvalPolicy.load(export, ident.name)
+    if policy.weights_sha256 != ident.weights_sha256:
+        raise ValueError(f"{export}/manifest.json changed while this run started (sha256 "
+                         f"{ident.weights_sha256[:12]}... then {policy.weights_sha256[:12]}...)")
+    return policy
+
+
+def _record(result, policy: EvalPolicy, mode: str, control: str, settings: dict) -> E2Record:
     """One line of ``episodes.jsonl``/``reference.jsonl``; ``seed`` is the episode's, ``settings["seed"]`` the run's."""
-    return {"key": result.spec.key, "export": policy.name, "export_sha256": policy.weights_sha256,
-            "switching": mode, "how_on": policy.how_on, "control": control,
-            "tasks": list(result.spec.tasks), "seed": result.spec.seed,
-            "first_success": result.first_success, "switch_step": result.switch_step,
-            "success": result.success, "length": result.length, "settings": settings}
+    return E2Record(key=result.spec.key, export=policy.name, export_sha256=policy.weights_sha256,
+                    switching=mode, how_on=policy.how_on, control=control,
+                    tasks=list(result.spec.tasks), seed=result.spec.seed,
+                    first_success=result.first_success, switch_step=result.switch_step,
+                    success=result.success, length=result.length, settings=settings)
 
 
 def _bare_env(env: str, spec: EpisodeSpec, horizon: int | None):

@@ -6,7 +6,8 @@ cannot leak test data into (theta, L). Both are pure functions of score records 
 they evaluate any detector, not just this stack's exports.
 
 Outputs (``out_dir``): ``calibration.json`` (``calibration.CalibrationFile``), ``results.json`` and
-``table.md``. ``results.json``: ``{"delta", "n_bootstrap", "seed", "n_episodes", "n_events",
+``table.md``. ``results.json`` is ``results.E1Results`` (its one writer and reader; ``evaluate_e1`` returns
+its ``to_json()``): ``{"delta", "n_bootstrap", "seed", "n_episodes", "n_events",
 "always_fire_f1", "calibrated_by", "groups", "reference", "methods": {m: {"calibration": {kernel,
 theta, L, H}, "dev": {...}, "test": {tp, fn, fp, tn, precision, recall, f1, false_completion,
 group_f1 {g: f1}, r_worst, oneshot {tp, fn, fp, tn, premature, late, precision, recall, f1},
@@ -25,7 +26,7 @@ F1 (``calibration``); the criterion is recorded, and a frozen file is reused onl
 Choices where the issue is silent (written down here):
 - ``method_info`` maps a method to any of ``head``, ``kernel``, ``readout``, ``K`` and
   ``learnable`` (``LearnableReadout.to_json()``, saved into calibration.json); whatever it does not
-  give comes from the method's name: ``NAME/k``
+  give comes from the method's name (``results.MethodId``): ``NAME/k``
   with k a BPT readout -> head "bpt", kernel k; a baseline score name (binary, hazard, progress,
   signed_distance, also as ``NAME/...`` or with "-") -> that head; anything else -> head and
   kernel "score" (a detector's own per-step score). K is null unless given.
@@ -87,9 +88,10 @@ from prismatic_cab.eval.core.metrics import (
     oneshot_indicators,
     oneshot_summary,
 )
+from prismatic_cab.eval.core.results import E1Results, MethodId, MethodResult, OneShotMetrics, TestMetrics, as_results
 from prismatic_cab.eval.core.scores_io import ScoreRecord, group_by_method, read_scores, stream_sha256
 from prismatic_cab.eval.core.step_ranking import PooledSteps
-from prismatic_cab.eval.core.switching import BASELINE_SCORES, BPT_READOUTS, EXTERNAL_SCORE, SwitchRule, triggers
+from prismatic_cab.eval.core.switching import BASELINE_SCORES, EXTERNAL_SCORE, SwitchRule, triggers
 from prismatic_cab.util.io import atomic_write_json, atomic_write_text
 
 CALIBRATION_FILE = "calibration.json"
@@ -100,9 +102,10 @@ _GROUP_ABBREV = {"craft": "Cr", "combat": "Co", "mine": "Mi", "smelt": "Sm"}
 
 def method_defaults(method: str) -> dict:
     """head / kernel / readout / K implied by a method's name (see the module docstring)."""
+    readout = MethodId.parse(method).readout
+    if readout is not None:
+        return {"head": "bpt", "kernel": readout, "readout": readout, "K": None}
     last = method.rsplit("/", 1)[-1]
-    if "/" in method and last in BPT_READOUTS:
-        return {"head": "bpt", "kernel": last, "readout": last, "K": None}
     for part in (last.replace("-", "_"), method.replace("-", "_")):
         if part in BASELINE_SCORES:
             return {"head": part, "kernel": part, "readout": None, "K": None}
@@ -208,7 +211,83 @@ def _aligned(by_method: Mapping[str, list[ScoreRecord]]) -> tuple[list[str], lis
 
 
 def default_reference(methods: Sequence[str]) -> str | None:
-    return next((m for m in methods if m.endswith("/full")), None)
+    """The first method of a full-readout row (``NAME/full``)."""
+    return next((m for m in methods if MethodId.parse(m).readout == "full"), None)
+
+
+def _refuse_uncalibrated(cal: CalibrationFile, methods: Sequence[str], test_name: str) -> None:
+    uncalibrated = [m for m in methods if m not in cal.entries]
+    if uncalibrated:
+        raise MissingRuleError(f"{cal.where()}: field 'methods' has no rule for method {uncalibrated[0]!r}, which "
+                               f"{test_name} scores (calibrated: {sorted(cal.entries)}); calibrate it on dev, or "
+                               f"leave it out of the test scores")
+
+
+def _frozen_rules(cal: CalibrationFile, methods: Sequence[str],
+                  method_info: Mapping[str, Mapping] | None) -> dict[str, SwitchRule]:
+    """Every test method's frozen rule (head / K / readout and -- for methods of exports -- weights checked)."""
+    rules: dict[str, SwitchRule] = {}
+    for m in methods:
+        if method_info is not None and m in method_info:
+            info = _info(m, method_info)
+            export, weights = _export_identity(m, info)
+            rules[m] = cal.rule_for(m, info["head"], info.get("K"), info.get("readout"),
+                                    weights=(weights, export) if export is not None else None)
+        else:
+            rules[m] = cal.entry(m).rule
+    return rules
+
+
+def _score_methods(by_method: Mapping[str, list[ScoreRecord]], rules: Mapping[str, SwitchRule], episodes: list[str],
+                   tasks: list[str], t_stars: list[int | None], delta: int) -> tuple[dict, dict, dict]:
+    """Per method: the paper's E1 indicators, the one-shot indicators and the pooled steps of the test bank."""
+    indicators, oneshot, steps = {}, {}, {}
+    for m, rule in rules.items():
+        rec = {r.episode: r for r in by_method[m]}
+        fired = [triggers(rec[e].scores, rule) for e in episodes]
+        rows = [episode_indicators(f, t, delta) for f, t in zip(fired, t_stars)]
+        arr = np.array(rows, dtype=bool).reshape(len(episodes), 3)
+        indicators[m] = E1Indicators(arr[:, 0], arr[:, 1], arr[:, 2], np.asarray(tasks, dtype=object))
+        oneshot[m] = oneshot_indicators(fired, t_stars, tasks, delta)
+        steps[m] = PooledSteps.from_streams([rec[e].scores for e in episodes], t_stars, delta)
+    return indicators, oneshot, steps
+
+
+def _test_metrics(indicators: E1Indicators, oneshot, steps: PooledSteps, point: Mapping) -> TestMetrics:
+    summary = e1_summary(indicators)
+    return TestMetrics(summary["tp"], summary["fn"], summary["fp"], summary["tn"], point["precision"],
+                       point["recall"], point["f1"], point["false_completion"], point["group_f1"], point["r_worst"],
+                       OneShotMetrics.from_json(oneshot_summary(oneshot), "oneshot"), point["step_auroc"],
+                       point["step_ap"], float(steps.positive.mean()))
+
+
+def evaluate_e1_results(test_records: Sequence[ScoreRecord] | str | Path, calibration: CalibrationFile | str | Path,
+                        *, bootstrap: int = DEFAULT_REPLICATES, seed: int = 0, reference_method: str | None = None,
+                        method_info: Mapping[str, Mapping] | None = None,
+                        calibrate_by: str | None = None) -> E1Results:
+    """``evaluate_e1`` without writing, typed (``E1Results``)."""
+    cal = calibration if isinstance(calibration, CalibrationFile) else CalibrationFile.load(calibration)
+    if calibrate_by is not None:
+        cal.check_criterion(calibrate_by)
+    test_recs, test_name = _records(test_records, "test")
+    by_method = group_by_method(test_recs)
+    if not by_method:
+        raise ValueError(f"{test_name}: no test score records to evaluate")
+    methods = list(by_method)
+    _refuse_uncalibrated(cal, methods, test_name)
+    cal.check_test_episodes({r.episode for r in test_recs}, test_name)
+    rules = _frozen_rules(cal, methods, method_info)
+    episodes, tasks, t_stars = _aligned(by_method)
+    indicators, oneshot, steps = _score_methods(by_method, rules, episodes, tasks, t_stars, cal.delta)
+    reference = reference_method if reference_method is not None else default_reference(methods)
+    boot = bootstrap_e1(indicators, bootstrap, seed, reference, oneshot=oneshot, steps=steps)
+    n_events = int(sum(t is not None for t in t_stars))
+    rows = {m: MethodResult(rules[m], cal.entry(m).dev,
+                            _test_metrics(indicators[m], oneshot[m], steps[m], boot["methods"][m]["point"]),
+                            boot["methods"][m]["ci"]) for m in methods}
+    return E1Results(cal.delta, int(bootstrap), seed, len(episodes), n_events, always_fire_f1(n_events, len(episodes)),
+                     cal.criterion, boot["groups"], reference, str(cal.path) if cal.path else None, rows,
+                     boot["paired"])
 
 
 def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: CalibrationFile | str | Path,
@@ -219,69 +298,21 @@ def evaluate_e1(test_records: Sequence[ScoreRecord] | str | Path, calibration: C
 
     ``calibrate_by`` (if given) must be the criterion the frozen file was chosen by. Every check
     (criterion, a rule per test method, no test episode among the file's dev episodes, head / K /
-    readout and -- for methods of exports -- weights) runs before anything is computed or written."""
-    cal = calibration if isinstance(calibration, CalibrationFile) else CalibrationFile.load(calibration)
-    if calibrate_by is not None:
-        cal.check_criterion(calibrate_by)
-    test_recs, test_name = _records(test_records, "test")
-    by_method = group_by_method(test_recs)
-    if not by_method:
-        raise ValueError(f"{test_name}: no test score records to evaluate")
-    methods = list(by_method)
-    uncalibrated = [m for m in methods if m not in cal.entries]
-    if uncalibrated:
-        raise MissingRuleError(f"{cal.where()}: field 'methods' has no rule for method {uncalibrated[0]!r}, which "
-                               f"{test_name} scores (calibrated: {sorted(cal.entries)}); calibrate it on dev, or "
-                               f"leave it out of the test scores")
-    cal.check_test_episodes({r.episode for r in test_recs}, test_name)
-    rules: dict[str, SwitchRule] = {}
-    for m in methods:
-        if method_info is not None and m in method_info:
-            info = _info(m, method_info)
-            export, weights = _export_identity(m, info)
-            rules[m] = cal.rule_for(m, info["head"], info.get("K"), info.get("readout"),
-                                    weights=(weights, export) if export is not None else None)
-        else:
-            rules[m] = cal.entry(m).rule
-    episodes, tasks, t_stars = _aligned(by_method)
-    indicators, oneshot, steps = {}, {}, {}
-    for m in methods:
-        rec = {r.episode: r for r in by_method[m]}
-        fired = [triggers(rec[e].scores, rules[m]) for e in episodes]
-        rows = [episode_indicators(f, t, cal.delta) for f, t in zip(fired, t_stars)]
-        arr = np.array(rows, dtype=bool).reshape(len(episodes), 3)
-        indicators[m] = E1Indicators(arr[:, 0], arr[:, 1], arr[:, 2], np.asarray(tasks, dtype=object))
-        oneshot[m] = oneshot_indicators(fired, t_stars, tasks, cal.delta)
-        steps[m] = PooledSteps.from_streams([rec[e].scores for e in episodes], t_stars, cal.delta)
-    reference = reference_method if reference_method is not None else default_reference(methods)
-    boot = bootstrap_e1(indicators, bootstrap, seed, reference, oneshot=oneshot, steps=steps)
-    n_events = int(sum(t is not None for t in t_stars))
-    results = {"delta": cal.delta, "n_bootstrap": int(bootstrap), "seed": seed, "n_episodes": len(episodes),
-               "n_events": n_events, "always_fire_f1": always_fire_f1(n_events, len(episodes)),
-               "calibrated_by": cal.criterion, "groups": boot["groups"],
-               "reference": reference, "calibration_file": str(cal.path) if cal.path else None,
-               "methods": {}, "paired": boot["paired"]}
-    for m in methods:
-        summary = e1_summary(indicators[m])
-        point = boot["methods"][m]["point"]
-        test = {k: summary[k] for k in ("tp", "fn", "fp", "tn")}
-        test.update({k: point[k] for k in ("precision", "recall", "f1", "false_completion")})
-        test["group_f1"], test["r_worst"] = point["group_f1"], point["r_worst"]
-        test["oneshot"] = oneshot_summary(oneshot[m])
-        test["step_auroc"], test["step_ap"] = point["step_auroc"], point["step_ap"]
-        test["step_base_rate"] = float(steps[m].positive.mean())
-        results["methods"][m] = {"calibration": rules[m].to_json(), "dev": cal.entry(m).dev, "test": test,
-                                 "ci": boot["methods"][m]["ci"]}
+    readout and -- for methods of exports -- weights) runs before anything is computed or written.
+    Returns ``results.json``'s content (``E1Results.to_json()``)."""
+    results = evaluate_e1_results(test_records, calibration, bootstrap=bootstrap, seed=seed,
+                                  reference_method=reference_method, method_info=method_info,
+                                  calibrate_by=calibrate_by)
     if out_dir is not None:
         write_e1(out_dir, results)
-    return results
+    return results.to_json()
 
 
-def write_e1(out_dir: str | Path, results: Mapping, calibration: CalibrationFile | None = None) -> None:
+def write_e1(out_dir: str | Path, results: E1Results | Mapping, calibration: CalibrationFile | None = None) -> None:
     """``results.json``, ``table.md`` and (a run that calibrated) ``calibration.json``, last: each atomically,
     and the frozen rule only once everything before it is written."""
-    out_dir = Path(out_dir)
-    atomic_write_json(out_dir / RESULTS_FILE, results)
+    out_dir, results = Path(out_dir), as_results(results)
+    atomic_write_json(out_dir / RESULTS_FILE, results.to_json())
     atomic_write_text(out_dir / TABLE_FILE, e1_table(results))
     if calibration is not None:
         calibration.save(out_dir / CALIBRATION_FILE)
@@ -336,52 +367,58 @@ def _bold_if(text: str, best: bool) -> str:
     return f"**{text}**" if best else text
 
 
-def e1_table(results: Mapping) -> str:
+def e1_table(results: E1Results | Mapping) -> str:
     """Markdown table shaped like the paper's Table 1 (E1 columns), percent with ± half-widths."""
-    methods = results["methods"]
-    groups = [g for g in GROUPS if g in results["groups"]] + [g for g in results["groups"] if g not in GROUPS]
+    results = as_results(results)
+    methods = results.methods
+    groups = [g for g in GROUPS if g in results.groups] + [g for g in results.groups if g not in GROUPS]
     label = "/".join(_GROUP_ABBREV.get(g, g) for g in groups)
 
     def best(metric, pick):
-        vals = [v["test"][metric] for v in methods.values() if v["test"][metric] is not None]
+        vals = [v.test.value(metric) for v in methods.values() if v.test.value(metric) is not None]
         return pick(vals) if vals else None
 
     best_f1, best_fc, best_r = best("f1", max), best("false_completion", min), best("r_worst", min)
     best_ap = best("step_ap", max)
-    best_os = max((v["test"]["oneshot"]["f1"] for v in methods.values()), default=None)
-    base = next(iter(methods.values()))["test"]["step_base_rate"] if methods else None
-    lines = [f"E1 on {results['n_episodes']} test episodes ({results['n_events']} with an event), Δ = "
-             f"{results['delta']}; 95% hierarchical-bootstrap CIs ({results['n_bootstrap']} replicates) as ± "
-             f"half-width; single global (θ, L) per method calibrated on dev by {results['calibrated_by']}. "
-             f"Always-fire F1 on this bank: {format_pm(results['always_fire_f1'])} (2E / (2E + N)); one-shot F1 "
+    best_os = max((v.test.oneshot.f1 for v in methods.values()), default=None)
+    base = next(iter(methods.values())).test.step_base_rate if methods else None
+    lines = [f"E1 on {results.n_episodes} test episodes ({results.n_events} with an event), Δ = "
+             f"{results.delta}; 95% hierarchical-bootstrap CIs ({results.n_bootstrap} replicates) as ± "
+             f"half-width; single global (θ, L) per method calibrated on dev by {results.calibrated_by}. "
+             f"Always-fire F1 on this bank: {format_pm(results.always_fire_f1)} (2E / (2E + N)); one-shot F1 "
              f"reads the first trigger only; step AUROC / AP rank the raw per-step score (in-window base rate "
              f"{format_pm(base, percent=False, digits=3)}).", "",
              f"| Method | E1: F1↑ | E1: FP↓ | E1: F1 ({label})↑ | E1: R_worst↓ | One-shot F1↑ | Premature↓ | "
              "Step AUROC↑ | Step AP↑ | θ | L |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m, v in methods.items():
-        t, ci = v["test"], v["ci"]
-        gf = "/".join(format_pm(t["group_f1"].get(g)) if g in t["group_f1"] else "—" for g in groups)
-        os_, n_ev = t["oneshot"], t["tp"] + t["fn"]
+        t, ci = v.test, v.ci
+        gf = "/".join(format_pm(t.group_f1.get(g)) if g in t.group_f1 else "—" for g in groups)
         lines.append("| " + " | ".join([
-            m, _bold_if(format_pm(t["f1"], ci["f1"]), t["f1"] == best_f1),
-            _bold_if(format_pm(t["false_completion"], ci["false_completion"]),
-                     t["false_completion"] is not None and t["false_completion"] == best_fc),
-            gf, _bold_if(format_pm(t["r_worst"], ci["r_worst"]), t["r_worst"] is not None and t["r_worst"] == best_r),
-            _bold_if(format_pm(os_["f1"], ci.get("oneshot_f1")), os_["f1"] == best_os),
-            f"{os_['premature']}/{n_ev}",
-            format_pm(t["step_auroc"], ci.get("step_auroc"), percent=False, digits=3),
-            _bold_if(format_pm(t["step_ap"], ci.get("step_ap"), percent=False, digits=3),
-                     t["step_ap"] is not None and t["step_ap"] == best_ap),
-            f"{v['calibration']['theta']:.4g}", str(v["calibration"]["L"])]) + " |")
-    if results.get("paired"):
-        lines += ["", f"Paired differences (percentage points, same resampled episodes): {results['reference']} "
-                      "minus each method; [2.5, 97.5] percentiles.", "",
-                  "| Difference | ΔF1 | ΔFP | ΔR_worst | ΔOne-shot F1 | ΔStep AP (×100) |", "|---|---|---|---|---|---|"]
-        for name, d in results["paired"].items():
-            cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst", "oneshot_f1", "step_ap")]
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+            m, _bold_if(format_pm(t.f1, ci["f1"]), t.f1 == best_f1),
+            _bold_if(format_pm(t.false_completion, ci["false_completion"]),
+                     t.false_completion is not None and t.false_completion == best_fc),
+            gf, _bold_if(format_pm(t.r_worst, ci["r_worst"]), t.r_worst is not None and t.r_worst == best_r),
+            _bold_if(format_pm(t.oneshot.f1, v.ci_of("oneshot_f1")), t.oneshot.f1 == best_os),
+            f"{t.oneshot.premature}/{t.n_events}",
+            format_pm(t.step_auroc, v.ci_of("step_auroc"), percent=False, digits=3),
+            _bold_if(format_pm(t.step_ap, v.ci_of("step_ap"), percent=False, digits=3),
+                     t.step_ap is not None and t.step_ap == best_ap),
+            f"{v.calibration.theta:.4g}", str(v.calibration.L)]) + " |")
+    return "\n".join(lines + _paired_lines(results)) + "\n"
+
+
+def _paired_lines(results: E1Results) -> list[str]:
+    """The paired-differences table under Table 1 (none without a reference)."""
+    if not results.paired:
+        return []
+    lines = ["", f"Paired differences (percentage points, same resampled episodes): {results.reference} "
+                 "minus each method; [2.5, 97.5] percentiles.", "",
+             "| Difference | ΔF1 | ΔFP | ΔR_worst | ΔOne-shot F1 | ΔStep AP (×100) |", "|---|---|---|---|---|---|"]
+    for name, d in results.paired.items():
+        cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst", "oneshot_f1", "step_ap")]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def _diff_cell(d: Mapping) -> str:

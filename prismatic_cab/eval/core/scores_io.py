@@ -12,7 +12,8 @@ Choices where the issue is silent (written down here):
 - ``group`` must be one of the paper's four (craft/combat/mine/smelt): a typo would otherwise
   silently become a fifth group of Table 1. Extra keys on a line are allowed and ignored.
 - Blank lines are skipped; a line without its newline at the end of the file (a killed append)
-  is still parsed, and is reported as bad JSON if it is cut.
+  is still parsed, and is reported as bad JSON if it is cut (``util.io.read_json_lines``: a score
+  file is not resumed, so a torn last line is an error, not dropped).
 - ``write_scores`` replaces a whole file atomically; ``append_scores`` adds lines with one write
   per call and an fsync, so a killed writer leaves at most one cut last line.
 - ``stream_sha256``: the identity of one method's score stream, recorded in ``calibration.json``
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from prismatic_cab.eval.core.metrics import GROUPS
-from prismatic_cab.util.io import append_text, atomic_write_text
+from prismatic_cab.util.io import append_text, atomic_write_text, read_json_lines
 
 FIELDS = ("method", "episode", "task", "t_star", "scores")
 
@@ -106,10 +107,6 @@ def parse_record(obj: object, where: str) -> ScoreRecord:
     return ScoreRecord(obj["method"], obj["episode"], obj["task"], t_star, values)
 
 
-def _reject_constant(token: str) -> None:
-    raise ValueError(f"non-finite number {token}")
-
-
 def read_scores(path: str | Path) -> list[ScoreRecord]:
     """All records of a score file, validated line by line (first problem -> ScoreFileError)."""
     path = Path(path)
@@ -117,21 +114,18 @@ def read_scores(path: str | Path) -> list[ScoreRecord]:
         raise FileNotFoundError(f"{path}: score file not found")
     records: list[ScoreRecord] = []
     seen: dict[tuple[str, str], int] = {}
-    with open(path, encoding="utf-8") as f:
-        for lineno, line in enumerate(f, start=1):
-            where = f"{path}:{lineno}"
-            if not line.strip():
-                continue
-            try:
-                obj = json.loads(line, parse_constant=_reject_constant)
-            except ValueError as e:
-                raise ScoreFileError(f"{where}: not valid JSON ({e}); expected one JSON object per line") from None
-            rec = parse_record(obj, where)
-            key = (rec.method, rec.episode)
-            if key in seen:
-                _fail(where, f"duplicate (method, episode) = {key}, first given on line {seen[key]}")
-            seen[key] = lineno
-            records.append(rec)
+    try:
+        lines = read_json_lines(path, resumable=False)
+    except ValueError as e:   # a line that is not JSON, named file:line
+        raise ScoreFileError(str(e)) from None
+    for line in lines:
+        where = f"{path}:{line.number}"
+        rec = parse_record(line.value, where)
+        key = (rec.method, rec.episode)
+        if key in seen:
+            _fail(where, f"duplicate (method, episode) = {key}, first given on line {seen[key]}")
+        seen[key] = line.number
+        records.append(rec)
     return records
 
 

@@ -1,0 +1,110 @@
+"""``study/stages``: the control score files, the commands a stage runs and its typed summaries (no subprocess)."""
+
+from __future__ import annotations
+
+import json
+import random
+
+import numpy as np
+import pytest
+
+from prismatic_cab.eval.core.scores_io import ScoreFileError, ScoreRecord, read_scores, write_scores
+from prismatic_cab.study import stages
+from prismatic_cab.study.presets import get_preset
+from prismatic_cab.study.runner import StageError
+from prismatic_cab.study.stages import SelectionChoice, SettingScore, TrainRun, write_control_scores
+
+LENGTHS = {"e0": 4, "e1": 6, "e2": 5}
+
+
+def source(tmp_path):
+    recs = [ScoreRecord(m, e, "mine:oak_log", 1, np.arange(n, dtype=float) + 10 * k)
+            for k, m in enumerate(("cab/full", "binary")) for e, n in LENGTHS.items()]
+    return write_scores(tmp_path / "scores.jsonl", recs), recs
+
+
+def test_control_scores_add_a_constant_and_shuffled_streams_of_each_episodes_length(tmp_path):
+    src, recs = source(tmp_path)
+    assert write_control_scores(src, tmp_path / "ctrl.jsonl", seed=3) == {"methods": 2, "controls": 3}
+    out = read_scores(tmp_path / "ctrl.jsonl")   # a valid score file (scores_io's own writer and checks)
+    assert [(r.method, r.episode) for r in out[:6]] == [(r.method, r.episode) for r in recs]
+    constant = out[6:9]
+    assert [r.method for r in constant] == ["control/constant"] * 3
+    assert all(np.array_equal(r.scores, np.ones(LENGTHS[r.episode])) for r in constant)
+    rng = random.Random(3)
+    for k, method in enumerate(("cab/full", "binary")):
+        order = list(range(3))
+        rng.shuffle(order)
+        shuffled = out[9 + 3 * k:12 + 3 * k]
+        assert [r.method for r in shuffled] == [f"{method}/shuffled"] * 3
+        for r, j in zip(shuffled, order):
+            donor = recs[3 * k + j].scores
+            n = LENGTHS[r.episode]
+            want = donor[:n] if len(donor) >= n else np.concatenate([donor, [donor[-1]] * (n - len(donor))])
+            np.testing.assert_array_equal(r.scores, want)   # the donor's scores, cut or padded with its last
+
+
+def test_control_scores_refuse_a_bad_source_line_naming_it(tmp_path):
+    src, _ = source(tmp_path)
+    src.write_text(src.read_text() + '{"method": "x"}\n')
+    with pytest.raises(ScoreFileError, match=r"scores\.jsonl:7: missing field"):
+        write_control_scores(src, tmp_path / "ctrl.jsonl", seed=0)
+    assert not (tmp_path / "ctrl.jsonl").exists()
+
+
+def test_e2_command_switches_by_the_study_rule_only_under_cd(tmp_path):
+    p = get_preset("smoke")
+    fs = stages.e2_command(tmp_path, p, "e2", ("cab",), ["a+b"], 2, "[fs]")
+    assert "--calibration" not in fs and fs[fs.index("--exports") + 1] == f"[{tmp_path / 'exports' / 'cab'}]"
+    cd = stages.e2_command(tmp_path, p, "e2x", ("cab", "binary"), ["a+b"], 2, "[fs, cd]",
+                           calibration=tmp_path / "c.json")
+    assert cd[cd.index("--calibration") + 1] == str(tmp_path / "c.json")
+    assert cd[cd.index("--out") + 1] == str(tmp_path / "e2x") and cd[cd.index("--names") + 1] == "[cab, binary]"
+    assert cd[cd.index("--horizon") + 1] == str(p.e2_horizon)
+
+
+def test_train_command_resumes_only_from_a_checkpoint(tmp_path):
+    p = get_preset("smoke")
+    cmd = stages._train_cmd(p, "cab", tmp_path / "run", tmp_path / "data" / "shards", ("--x", "1"))
+    assert cmd[-2:] == ["--overwrite", "true"] and cmd[cmd.index("--max_steps") + 1] == str(p.max_steps)
+    assert cmd[cmd.index("--dev_shards") + 1] == str(tmp_path / "data" / "dev_shards")
+    (tmp_path / "run" / "checkpoints" / "latest").mkdir(parents=True)
+    cmd = stages._train_cmd(p, "cab", tmp_path / "run", tmp_path / "data" / "shards", ("--x", "1"))
+    assert cmd[-4:] == ["--x", "1", "--resume", "true"]
+
+
+def test_train_runs_and_the_selection_round_trip(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / ".done").write_text(json.dumps({"summary": {"step": 10, "wall_seconds": 2.5,
+                                                           "last": {"loss": 0.5, "samples_per_s": 30.0}}}))
+    run = TrainRun.of(run_dir)
+    assert (run.step, run.loss, run.bpt_accuracy, run.metrics) == (10, 0.5, None, str(run_dir / "metrics.jsonl"))
+    assert TrainRun.from_json(run.to_json(), "run") == run
+    score = SettingScore(0.3, [0.2, 0.4], 0.7, 0.5, [0.4, 0.6], 0.6, [0.5, 0.7], 0.55)
+    choice = SelectionChoice("lr_low", ["--lr", "1e-4"], "cab", "step AP", 0.4, 0.1, {"lr_low": score},
+                             {"lr_low": run.to_json()})
+    data = json.loads(json.dumps(choice.to_json()))
+    assert list(data) == list(SelectionChoice.FIELDS) and list(data["f1"]["lr_low"]) == list(SettingScore.FIELDS)
+    assert SelectionChoice.from_json(data, "choice.json") == choice
+    del data["f1"]["lr_low"]["dev_f1"]
+    with pytest.raises(StageError, match=r"choice\.json: f1\.lr_low: missing field 'dev_f1'"):
+        SelectionChoice.from_json(data, "choice.json")
+
+
+def test_chosen_setting_reads_the_select_stage_choice(tmp_path):
+    p = get_preset("smoke")
+    with pytest.raises(StageError, match="select stage must finish"):
+        stages.chosen_setting(tmp_path, p)
+    name, overrides = p.sweep[0]
+    (tmp_path / "select").mkdir()
+    choice = SelectionChoice(name, list(overrides), "cab", "step AP", 0.4, 0.1, {}, {})
+    (tmp_path / "select" / "choice.json").write_text(json.dumps(choice.to_json()))
+    assert stages.chosen_setting(tmp_path, p) == (name, overrides)
+
+
+def test_bank_summary_is_in_split_order_whichever_build_finished_first(tmp_path, monkeypatch):
+    rates = {"episodes": 4, "event_rates": {"mine": {"events": 1, "episodes": 2, "event_rate": 0.5}}}
+    monkeypatch.setattr(stages, "run_commands", lambda *a, **k: {"test": rates, "dev": rates})   # test done first
+    _, summary = stages.stage_banks(tmp_path, get_preset("smoke"))
+    assert list(summary) == ["dev", "test"] and summary["dev"]["episodes"] == 4

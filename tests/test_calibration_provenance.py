@@ -19,7 +19,7 @@ import pytest
 from conftest import tiny_config
 from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
-from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.scores_io import group_by_method, read_scores, stream_sha256
 from prismatic_cab.eval.detection import e1_exports, scoring
 from prismatic_cab.eval.detection.bank import Bank

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.e1 import evaluate_e1, method_defaults, run_e1
 from prismatic_cab.eval.core.scores_io import ScoreRecord
 

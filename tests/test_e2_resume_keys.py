@@ -21,7 +21,7 @@ from eval_fixtures import make_export
 
 from prismatic_cab.eval.closed_loop import e2 as e2_module
 from prismatic_cab.eval.closed_loop.e2 import EPISODES_FILE, REFERENCE_FILE, run_e2
-from prismatic_cab.eval.core.calibration import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationEntry, CalibrationFile
 from prismatic_cab.eval.core.switching import SwitchRule
 from prismatic_cab.util import io as io_module
 

@@ -7,14 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.core.calibration import (
-    DEFAULT_L_GRID,
-    CalibrationEntry,
-    CalibrationFile,
-    calibrate,
-    selection_order,
-    validate_L_grid,
-)
+from prismatic_cab.eval.core.calibration import DEFAULT_L_GRID, calibrate, selection_order, validate_L_grid
+from prismatic_cab.eval.core.calibration_file import CalibrationEntry, CalibrationFile
 from prismatic_cab.eval.core.metrics import e1_summary, indicators_from_triggers
 from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers
 

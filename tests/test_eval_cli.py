@@ -19,7 +19,7 @@ from conftest import tiny_config
 from eval_fixtures import load_evaluate_script, make_export, run_evaluate
 
 from prismatic_cab.conf import BPTCompletionConfig, ModelConfig
-from prismatic_cab.eval.core.calibration import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationEntry, CalibrationFile
 from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
 from prismatic_cab.eval.core.switching import SwitchRule
 from prismatic_cab.eval.detection.bank_builder import build_bank

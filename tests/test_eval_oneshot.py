@@ -14,7 +14,8 @@ import pytest
 
 from prismatic_cab.eval.app.config import EvaluateConfig
 from prismatic_cab.eval.app.entrypoint import run_evaluation
-from prismatic_cab.eval.core.calibration import CalibrationFile, calibrate
+from prismatic_cab.eval.core.calibration import calibrate
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.e1 import evaluate_e1, run_e1
 from prismatic_cab.eval.core.metrics import DELTA, always_fire_f1, e1_from_counts, oneshot_indicators, oneshot_summary
 from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores

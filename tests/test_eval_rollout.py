@@ -14,7 +14,7 @@ from prismatic_cab.eval.closed_loop import envs as eval_envs
 from prismatic_cab.eval.closed_loop.e2 import EPISODES_FILE, run_e2
 from prismatic_cab.eval.closed_loop.envs import instruction_of
 from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, run_episodes
-from prismatic_cab.eval.core.calibration import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationEntry, CalibrationFile
 from prismatic_cab.eval.core.switching import SwitchRule
 from prismatic_cab.eval.exported.policy import EvalPolicy
 

@@ -369,7 +369,7 @@ def pick_audit_episodes(scores_path: Path, calibration_path: Path, method: str) 
     success: the first Complete(t) lands within Delta of t*; false trigger: it fires in a no-event
     episode or before t* - Delta; late trigger: it fires after t* + Delta (else: an event it misses).
     """
-    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.core.calibration_file import CalibrationFile
     from prismatic_cab.eval.core.scores_io import read_scores
     from prismatic_cab.eval.core.switching import first_trigger
 

@@ -47,7 +47,7 @@ def run_evaluation(cfg: EvaluateConfig) -> dict:
 def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     """Every check first (frozen file or --recalibrate, criterion, rules, episodes, weights), then scoring and
     E1 in memory, and only then the folder's files (``calibration.json`` last): a refused run writes nothing."""
-    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.core.calibration_file import CalibrationFile
     from prismatic_cab.eval.core.e1 import calibrate_and_evaluate, check_calibration_free, evaluate_e1, write_e1
     from prismatic_cab.eval.core.scores_io import write_scores
 
@@ -112,7 +112,7 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
 
 def _audit(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     from prismatic_cab.eval.app import audit
-    from prismatic_cab.eval.core.calibration import CalibrationFile
+    from prismatic_cab.eval.core.calibration_file import CalibrationFile
     from prismatic_cab.eval.detection.bank import Bank
     from prismatic_cab.eval.detection.scoring import score_bank
     from prismatic_cab.eval.exported.policy import EvalPolicy

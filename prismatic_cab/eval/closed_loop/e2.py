@@ -65,7 +65,7 @@ from prismatic_cab.eval.closed_loop.e2_types import (  # noqa: F401  (RECORD_FIE
 )
 from prismatic_cab.eval.closed_loop.envs import TestbedEnv, horizon_for
 from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
-from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.learnable_readout import LearnableReadout
 from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import episode_seed

@@ -5,7 +5,7 @@ Why two entry points: ``run_e1`` is the only place a rule is chosen (dev bank ->
 cannot leak test data into (theta, L). Both are pure functions of score records (``scores_io``):
 they evaluate any detector, not just this stack's exports.
 
-Outputs (``out_dir``): ``calibration.json`` (``calibration.CalibrationFile``), ``results.json`` and
+Outputs (``out_dir``): ``calibration.json`` (``calibration_file.CalibrationFile``), ``results.json`` and
 ``table.md``. ``results.json`` is ``results.E1Results`` (its one writer and reader; ``evaluate_e1`` returns
 its ``to_json()``): ``{"delta", "n_bootstrap", "seed", "n_episodes", "n_events",
 "always_fire_f1", "calibrated_by", "groups", "reference", "methods": {m: {"calibration": {kernel,
@@ -66,16 +66,13 @@ from prismatic_cab.eval.core.bootstrap import (
     percentile_ci,
     replicate_weights,
 )
-from prismatic_cab.eval.core.calibration import (
-    DEFAULT_L_GRID,
+from prismatic_cab.eval.core.calibration import DEFAULT_L_GRID, calibrate, check_criterion, validate_L_grid
+from prismatic_cab.eval.core.calibration_file import (
     CalibrationEntry,
     CalibrationFile,
     DevProvenance,
     MethodProvenance,
     MissingRuleError,
-    calibrate,
-    check_criterion,
-    validate_L_grid,
 )
 from prismatic_cab.eval.core.metrics import (
     DELTA,

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from prismatic_cab.eval.core.calibration import CalibrationFile
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.learnable_readout import LearnableReadout
 from prismatic_cab.eval.core.learnable_readout import fit as fit_learnable
 from prismatic_cab.eval.core.scores_io import ScoreRecord

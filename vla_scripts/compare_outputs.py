@@ -7,7 +7,10 @@ tables (``*.md``), ``results.json``, ``calibration.json``, score files, episode 
 the select choice -- and reports each one that is missing in ``after`` or differs, with its first differing line.
 Files that hold wall times, absolute paths or process logs by design (``speed.json``, ``config*.json``,
 ``study_config.json``, ``.done``, ``.lock``, ``logs/``, ``metrics.jsonl``) are not results and are skipped; each
-run's own folder, where a result names it, is read as ``<run>``;
+run's own folder, where a result names it (a path, or the report title's folder name), is read as ``<run>``, and
+JSON lines holding a measured speed (``samples_per_s``, ``seconds``) are skipped. Hashes of files that embed the
+folder path (E2's ``calibration_sha256``) still differ between two folders: run both into the same path to compare
+those (move the first away before the second run);
 ``report.md``'s wall-time table and run header are skipped line-wise (lines naming seconds, UTC times or paths).
 Prints one JSON line; exits 1 if anything differs.
 """
@@ -26,7 +29,9 @@ from prismatic_cab.conf.scripts import CompareOutputsConfig
 RESULT_NAMES = ("results.json", "calibration.json", "choice.json", "reliability.json", "audit.jsonl",
                 "episodes.jsonl", "reference.jsonl", "scores_dev.jsonl", "scores_test.jsonl", "learn.json")
 #: report lines that carry wall time, dates or absolute paths by design
-VOLATILE_LINE = re.compile(r"\d+(\.\d+)? ?(s|min)\b|UTC|/tmp/|/work/|runs/|seconds|commit [0-9a-f]{7}")
+VOLATILE_LINE = re.compile(r"\d+(\.\d+)? ?(s|min)\b|UTC|/tmp/|/work/|runs/|seconds|commit:? `?[0-9a-f]{7}")
+#: JSON lines (``indent``-formatted files) that carry a speed measured by the run, not a result
+VOLATILE_JSON_LINE = re.compile(r'^\s*"(samples_per_s|seconds|wall_s|wall_seconds)": ')
 
 
 def result_files(root: Path) -> list[Path]:
@@ -44,10 +49,11 @@ def result_files(root: Path) -> list[Path]:
 def first_difference(a: Path, b: Path, roots: tuple[Path, Path]) -> str | None:
     """None if the files match (for ``*.md``: outside volatile lines), else the first differing line. The two
     runs' own folders (absolute paths inside provenance fields) are compared as equal."""
-    la = a.read_text().replace(str(roots[0].resolve()), "<run>").splitlines()
-    lb = b.read_text().replace(str(roots[1].resolve()), "<run>").splitlines()
-    if a.suffix == ".md":
-        la, lb = ([x for x in lines if not VOLATILE_LINE.search(x)] for lines in (la, lb))
+    la = a.read_text().replace(str(roots[0].resolve()), "<run>").replace(f"({roots[0].resolve().name})", "(<run>)")
+    lb = b.read_text().replace(str(roots[1].resolve()), "<run>").replace(f"({roots[1].resolve().name})", "(<run>)")
+    la, lb = la.splitlines(), lb.splitlines()
+    volatile = VOLATILE_LINE if a.suffix == ".md" else VOLATILE_JSON_LINE
+    la, lb = ([x for x in lines if not volatile.search(x)] for lines in (la, lb))
     for i, (x, y) in enumerate(zip(la, lb)):
         if x != y:
             return f"line {i + 1}: {x[:120]!r} != {y[:120]!r}"

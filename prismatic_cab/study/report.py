@@ -19,6 +19,7 @@ from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.stages import SelectionChoice, TrainRun
+from prismatic_cab.study.summaries import AuditSummary, BankSplit, SingleSRSummary, banks_from_json
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
 
@@ -309,14 +310,14 @@ def _training_part(out: Path, stages: dict[str, StageRecord]) -> list[str]:
     return training_section(train)
 
 
-def bank_section(banks: dict, groups: list[str]) -> list[str]:
+def bank_section(banks: dict[str, BankSplit], groups: list[str]) -> list[str]:
     """Event rates per group of the dev and test banks (the banks stage's summary)."""
     L = ["## Bank event rates per group", "", "| split | " + " | ".join(groups) + " |",
          "|---|" + "---|" * len(groups)]
     for split, b in banks.items():
-        rates = b["event_rate_per_group"]
-        L.append(f"| {split} ({b['episodes']} episodes) | " + " | ".join(
-            f"{rates[g]['events']}/{rates[g]['episodes']} ({_pct(rates[g]['event_rate'])}%)" if g in rates else "-"
+        rates = b.event_rate_per_group
+        L.append(f"| {split} ({b.episodes} episodes) | " + " | ".join(
+            f"{rates[g].events}/{rates[g].episodes} ({_pct(rates[g].event_rate)}%)" if g in rates else "-"
             for g in groups) + " |")
     return L
 
@@ -418,16 +419,16 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L = _header(out, command, commit, records)
     L += ["", *selection_section(SelectionChoice.from_json(records["select"].summary, "stage select: summary"))]
     L += _training_part(out, records)
-    L += bank_section(records["banks"].summary, e1.groups)
+    L += bank_section(banks_from_json(records["banks"].summary, "stage banks: summary"), e1.groups)
     L += e1_section(e1, status)
     L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
     L += controls_section(status)
     L += e2_sections(e2, _load_e2(out / "e2_single" / "results.json"), scripted,
-                     records["e2_single"].summary.get("tasks"))
+                     SingleSRSummary.from_json(records["e2_single"].summary, "stage e2_single: summary").tasks)
     if preset is not None and preset.ablations:
         L += ["", *ablation_section(out, preset)]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
-    L += audit_section(out, records["audit"].summary.get("cases", {}))
+    L += audit_section(out, AuditSummary.from_json(records["audit"].summary, "stage audit: summary").cases)
     L += claims_section(verdicts, scripted)
     L.append("")
     atomic_write_text(out / "report.md", "\n".join(L))

@@ -21,6 +21,7 @@ from prismatic_cab.eval.core.scores_io import group_by_method, read_scores, writ
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS, SWEEP_METHOD, StudyPreset
 from prismatic_cab.study.runner import CONFIGS, PY, SCRIPTS, THREADS, StageError, listing, run_commands
+from prismatic_cab.study.summaries import AuditSummary, BankSplit, GroupEventRate, SingleSRSummary
 from prismatic_cab.util.io import atomic_write_text
 
 
@@ -250,9 +251,9 @@ def stage_banks(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -
     res = run_commands("banks", out, cmds, min(2, p.parallel))
     groups = sorted({t.split(":")[0] for t in p.tasks})
     # in split order, not in the order the two parallel builds happened to finish (the report's row order)
-    summary = {split: {"episodes": res[split]["episodes"],
-                       "event_rate_per_group": {g: res[split]["event_rates"][g] for g in groups
-                                                if g in res[split]["event_rates"]}}
+    summary = {split: BankSplit(res[split]["episodes"], {g: GroupEventRate.from_json(res[split]["event_rates"][g],
+                                                                                       f"build_bank {split}: {g}")
+                                                         for g in groups if g in res[split]["event_rates"]}).to_json()
                for split, _ in cmds}
     return [c for _, c in cmds], summary
 
@@ -349,7 +350,7 @@ def stage_e2_single(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     cmd = e2_command(out, p, "e2_single", METHODS, singles, p.e2_single_episodes_per_task, "[fs]",
                      ("--batch_size", "32"))   # one policy call steps 32 episodes: the tiny model's cost is per call
     res = run_commands("e2_single", out, [("e2_single", cmd)], 1)["e2_single"]
-    return [cmd], {"tasks": len(singles), "episodes": res.get("episodes"), "speed": res.get("speed")}
+    return [cmd], SingleSRSummary(len(singles), res.get("episodes"), res.get("speed")).to_json()
 
 
 def stage_e2_scripted(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -404,7 +405,7 @@ def stage_audit(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     if chosen:
         cmd += ["--episodes", listing(dict.fromkeys(chosen))]
     res = run_commands("audit", out, [("audit", cmd)], 1)["audit"]
-    return [cmd], {"plots": res.get("plots"), "cases": picked, "reliability": str(out / "audit" / "reliability.png"),
-                   "ece": res.get("ece")}
+    summary = AuditSummary(res.get("plots"), picked, str(out / "audit" / "reliability.png"), res.get("ece"))
+    return [cmd], summary.to_json()
 
 

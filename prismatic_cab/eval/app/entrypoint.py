@@ -49,6 +49,7 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     E1 in memory, and only then the folder's files (``calibration.json`` last): a refused run writes nothing."""
     from prismatic_cab.eval.core.calibration_file import CalibrationFile
     from prismatic_cab.eval.core.e1 import calibrate_and_evaluate, check_calibration_free, evaluate_e1, write_e1
+    from prismatic_cab.eval.core.results import as_results
     from prismatic_cab.eval.core.scores_io import write_scores
 
     frozen = CalibrationFile.load(cfg.calibration) if cfg.calibration else None
@@ -86,7 +87,8 @@ def _e1(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
         write_scores(out / "scores_test.jsonl", scored.test_records)
         atomic_write_json(out / "speed.json", {"e1_scoring": speeds})
     write_e1(out, results, calibration)
-    return {"mode": "e1", "out": str(out), "methods": {m: r["test"]["f1"] for m, r in results["methods"].items()},
+    typed = as_results(results)
+    return {"mode": "e1", "out": str(out), "methods": {m: r.test.f1 for m, r in typed.methods.items()},
             "results": str(out / "results.json"), "table": str(out / "table.md"),
             "calibration": str(cfg.calibration or out / "calibration.json"), "speed": speeds}
 

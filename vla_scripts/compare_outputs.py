@@ -29,7 +29,8 @@ from prismatic_cab.conf.scripts import CompareOutputsConfig
 RESULT_NAMES = ("results.json", "calibration.json", "choice.json", "reliability.json", "audit.jsonl",
                 "episodes.jsonl", "reference.jsonl", "scores_dev.jsonl", "scores_test.jsonl", "learn.json")
 #: report lines that carry wall time, dates or absolute paths by design
-VOLATILE_LINE = re.compile(r"\d+(\.\d+)? ?(s|min)\b|UTC|/tmp/|/work/|runs/|seconds|commit:? `?[0-9a-f]{7}|\d{4}-\d\d-\d\dT\d\d:\d\d")
+VOLATILE_LINE = re.compile(r"\d+(\.\d+)? ?(s|min)\b|UTC|/tmp/|/work/|runs/|seconds|commit:? `?[0-9a-f]{7}"
+                           r"|\d{4}-\d\d-\d\dT\d\d:\d\d")
 #: JSON lines (``indent``-formatted files) that carry a speed measured by the run, not a result
 VOLATILE_JSON_LINE = re.compile(r'^\s*"(samples_per_s|seconds|wall_s|wall_seconds)": ')
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, MethodResult
+from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, MethodResult, require_fields
 from prismatic_cab.eval.core.scores_io import group_by_method, read_scores, write_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS, SWEEP_METHOD, StudyPreset
@@ -52,9 +52,7 @@ class TrainRun:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> TrainRun:
-        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
-        if missing:
-            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        d = require_fields(d, cls.FIELDS, where, StageError)
         return cls(*(d[k] for k in cls.FIELDS))
 
 
@@ -83,9 +81,7 @@ class SettingScore:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> SettingScore:
-        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
-        if missing:
-            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        d = require_fields(d, cls.FIELDS, where, StageError)
         return cls(*(d[k] for k in cls.FIELDS))
 
 
@@ -111,9 +107,7 @@ class SelectionChoice:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> SelectionChoice:
-        missing = [k for k in cls.FIELDS if not isinstance(d, dict) or k not in d]
-        if missing:
-            raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(cls.FIELDS)})")
+        d = require_fields(d, cls.FIELDS, where, StageError)
         values = {k: d[k] for k in cls.FIELDS}
         values["f1"] = {n: SettingScore.from_json(v, f"{where}: f1.{n}") for n, v in d["f1"].items()}
         return cls(**values)

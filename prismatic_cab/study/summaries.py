@@ -10,14 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from prismatic_cab.eval.core.results import require_fields
 from prismatic_cab.study.runner import StageError
-
-
-def _fields(d: object, fields: tuple[str, ...], where: str) -> dict:
-    missing = [k for k in fields if not isinstance(d, dict) or k not in d]
-    if missing:
-        raise StageError(f"{where}: missing field {missing[0]!r} (expected {list(fields)})")
-    return d
 
 
 @dataclass(frozen=True)
@@ -35,7 +29,7 @@ class GroupEventRate:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> GroupEventRate:
-        d = _fields(d, cls.FIELDS, where)
+        d = require_fields(d, cls.FIELDS, where, StageError)
         return cls(*(d[k] for k in cls.FIELDS))
 
 
@@ -52,7 +46,7 @@ class BankSplit:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> BankSplit:
-        d = _fields(d, ("episodes", "event_rate_per_group"), where)
+        d = require_fields(d, ("episodes", "event_rate_per_group"), where, StageError)
         return cls(d["episodes"], {g: GroupEventRate.from_json(r, f"{where}.event_rate_per_group.{g}")
                                    for g, r in d["event_rate_per_group"].items()})
 
@@ -77,7 +71,7 @@ class SingleSRSummary:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> SingleSRSummary:
-        d = _fields(d, ("tasks", "episodes", "speed"), where)
+        d = require_fields(d, ("tasks", "episodes", "speed"), where, StageError)
         return cls(d["tasks"], d["episodes"], d["speed"])
 
 
@@ -95,5 +89,5 @@ class AuditSummary:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> AuditSummary:
-        d = _fields(d, ("plots", "cases", "reliability", "ece"), where)
+        d = require_fields(d, ("plots", "cases", "reliability", "ece"), where, StageError)
         return cls(d["plots"], d["cases"], d["reliability"], d["ece"])

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TypedDict
 
 from prismatic_cab.eval.core.metrics import E2_METRICS
+from prismatic_cab.eval.core.results import require_fields
 
 #: fields every record line must have
 RECORD_FIELDS = ("key", "export", "switching", "tasks", "seed", "first_success", "settings")
@@ -111,9 +112,7 @@ class E2Entry:
     @classmethod
     def from_json(cls, d: object, where: str) -> E2Entry:
         fields = ("export", "switching", "how", *E2_METRICS, *cls.COUNTS, "ci")
-        missing = [k for k in fields if not isinstance(d, dict) or k not in d]
-        if missing:
-            raise ValueError(f"{where}: missing field {missing[0]!r} (expected {list(fields)})")
+        d = require_fields(d, fields, where)
         return cls(d["export"], d["switching"], d["how"], {m: d[m] for m in E2_METRICS},
                    *(d[k] for k in cls.COUNTS), d["ci"])
 

@@ -64,13 +64,14 @@ class MethodId:
         return f"{self}/{SHUFFLED}"
 
 
-def _fields(d: object, names: tuple[str, ...], where: str) -> dict:
-    """``d`` as a dict holding every field of ``names`` (extra fields are ignored), else one error naming it."""
+def require_fields(d: object, names: tuple[str, ...], where: str, error: type[Exception] = ValueError) -> dict:
+    """``d`` as a dict holding every field of ``names`` (extra fields are ignored), else one ``error`` naming it.
+    The one missing-field check of every typed JSON layout (E1 results, E2 results, the study's stage summaries)."""
     if not isinstance(d, dict):
-        raise ValueError(f"{where}: expected a JSON object, got {type(d).__name__}")
+        raise error(f"{where}: expected a JSON object, got {type(d).__name__}")
     missing = [k for k in names if k not in d]
     if missing:
-        raise ValueError(f"{where}: missing field {missing[0]!r} (expected {list(names)})")
+        raise error(f"{where}: missing field {missing[0]!r} (expected {list(names)})")
     return d
 
 
@@ -95,7 +96,7 @@ class OneShotMetrics:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> OneShotMetrics:
-        d = _fields(d, cls.FIELDS, where)
+        d = require_fields(d, cls.FIELDS, where)
         return cls(*(d[k] for k in cls.FIELDS))
 
 
@@ -138,9 +139,9 @@ class TestMetrics:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> TestMetrics:
-        d = _fields(d, cls.FIELDS, where)
+        d = require_fields(d, cls.FIELDS, where)
         values = {k: d[k] for k in cls.FIELDS}
-        values["group_f1"] = dict(_fields(d["group_f1"], (), f"{where}.group_f1"))
+        values["group_f1"] = dict(require_fields(d["group_f1"], (), f"{where}.group_f1"))
         values["oneshot"] = OneShotMetrics.from_json(d["oneshot"], f"{where}.oneshot")
         return cls(**values)
 
@@ -166,10 +167,10 @@ class MethodResult:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> MethodResult:
-        d = _fields(d, cls.FIELDS, where)
+        d = require_fields(d, cls.FIELDS, where)
         return cls(SwitchRule.from_json(d["calibration"], f"{where}.calibration"),
-                   _fields(d["dev"], (), f"{where}.dev"), TestMetrics.from_json(d["test"], f"{where}.test"),
-                   _fields(d["ci"], (), f"{where}.ci"))
+                   require_fields(d["dev"], (), f"{where}.dev"), TestMetrics.from_json(d["test"], f"{where}.test"),
+                   require_fields(d["ci"], (), f"{where}.ci"))
 
 
 @dataclass(frozen=True)
@@ -213,11 +214,11 @@ class E1Results:
 
     @classmethod
     def from_json(cls, d: object, where: str) -> E1Results:
-        d = _fields(d, cls.FIELDS, where)
+        d = require_fields(d, cls.FIELDS, where)
         values = {k: d[k] for k in cls.FIELDS}
-        methods = _fields(d["methods"], (), f"{where}: methods")
+        methods = require_fields(d["methods"], (), f"{where}: methods")
         values["methods"] = {m: MethodResult.from_json(r, f"{where}: methods.{m}") for m, r in methods.items()}
-        values["paired"] = _fields(d["paired"], (), f"{where}: paired")
+        values["paired"] = require_fields(d["paired"], (), f"{where}: paired")
         return cls(**values)
 
     @classmethod

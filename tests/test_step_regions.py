@@ -30,3 +30,26 @@ def test_undefined_without_window_steps():
     assert out["window"]["steps"] == 0 and out["auroc_vs_no_event"] is None and out["window"]["mean_score"] is None
     with pytest.raises(ValueError, match="2 score streams but 1"):
         region_summary([np.ones(3), np.ones(3)], [None])
+
+
+def test_score_regions_by_task_gives_each_task_its_own_ranking(tmp_path, capsys):
+    """One task's window stands out at its own scale, the other's not at all: pooled they blur, by task they don't."""
+    import importlib.util
+    import json
+
+    from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+    spec = importlib.util.spec_from_file_location("score_regions", "vla_scripts/score_regions.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    seen = np.zeros(200)
+    seen[30:71] = 1.0                  # craft: window (t* 50, |t - t*| <= 20) above every other step
+    flat = np.full(200, 5.0)           # mine: one value everywhere, above craft's window
+    path = write_scores(tmp_path / "s.jsonl", [ScoreRecord("m", "e0", "craft:stick", 50, seen),
+                                               ScoreRecord("m", "e1", "mine:oak_log", 50, flat)])
+    out = script.main(["--scores", str(path), "--by_task", "true"])
+    assert out["m|craft:stick"]["step_auroc"] == 1.0 and out["m|mine:oak_log"]["step_auroc"] == 0.5
+    # pooled: window vs late pairs win 1 (craft vs craft), lose 0 (craft vs mine), win 1, tie 0.5 (mine vs mine)
+    assert out["m"]["auroc_vs_late"] == pytest.approx(0.625)
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [x.get("task") for x in lines] == [None, "craft:stick", "mine:oak_log"]
+    assert "step_auroc" not in script.main(["--scores", str(path)])["m"]   # off by default: one line per method

@@ -128,6 +128,7 @@ class DemoConfig:
 class ScoreRegionsConfig:
     scores: str = ""                     # an E1 score file (JSON lines, .jsonl or .jsonl.gz)
     methods: list[str] = field(default_factory=list)  # methods to report; empty = every method in the file
+    by_task: bool = False                # also one line per (method, task): a global theta meets every task's scale
 
     def __post_init__(self) -> None:
         require(bool(self.scores), "scores", "an E1 score file", self.scores)

@@ -11,15 +11,18 @@ select sweep and 10 steps per training (global batch 4, one process per training
 2 episodes per task with horizon 60, E1 bootstrap 200, E2 one composite x 1 episode at horizon 40,
 Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 
-``full`` -- sized for <= 90 minutes of the 2-core box's time (trainings dominate; see the README for the
-measured wall time): 8 tasks (2 per group: craft crafting_table/stick, combat cow/chicken, mine
-oak_log/iron_ore, smelt iron_ingot/cooked_beef), 24 training episodes per task with noise 0.1 (432 train
-segments), 1000 steps of global batch 16 per training (2 ranks x 8; 0.25-0.4 s per step), a 3-setting
-select sweep of CaB-When (vision frozen / trained / trained and deeper; the winner's run is the study's
-cab_when), banks of 4 episodes per task at the full 600 horizon (32 per split), E2 on 4 composites whose
-subtasks are all trained (oak_log>crafting_table, oak_log>stick, iron_ore>iron_ingot, cow>cooked_beef)
-x 2 episodes at the full 1800 horizon (learned and scripted control), Single-SR over all 32 single tasks
-x 1 episode at 600, bootstrap 2000. The paper uses 50 episodes per task and a pretrained 3B model.
+``full`` -- issue 18's study, sized for <= 4 hours of the 2-core box: 8 tasks (2 per group: craft
+crafting_table/stick, combat cow/chicken, mine oak_log/iron_ore, smelt iron_ingot/cooked_beef); training data
+shaped like a bank (issue 18's flags, measured in docs/results/testbed_sweep.md): 32 + 32 expert episodes per task
+at noise 0.1 and 0.4, recorded for the full 600 steps, decision steps over the whole episode, eventless recordings
+kept as "no event" segments, in-window examples listed 8 times (``--data.window_repeat 8``); 1000 steps of global
+batch 16 per training (2 ranks x 8) with 5 dev passes of 512 held-out examples; a 2-setting select sweep of
+CaB-When (vision trained / trained and deeper; the winner's run is the study's cab_when, its overrides every
+training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts
+(noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800
+horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per
+method: a 95% CI of at most +-10 points); bootstrap 2000. The paper uses 50 episodes per task and a pretrained 3B
+model. The paper's data design (event-centred crops of expert recordings) is the ``learn`` preset's.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
 testbed configs' backbone, 4 tasks x 64 noised-expert episodes, 1000 steps of 16 with dev curves, dev/test banks
@@ -120,6 +123,11 @@ class StudyPreset:
             need(len(extra) % 2 == 0 and all(a.startswith("--") for a in extra[::2]), name,
                  "overrides as '--field', 'value' pairs")
         need(all(0.0 <= x <= 1.0 for x in self.extra_train_noise), "extra_train_noise", "levels in [0, 1]")
+        shards = dict(zip(self.shards_extra[::2], self.shards_extra[1::2]))
+        own_tasks = "[" + ", ".join(self.tasks) + "]"
+        need("--crop.negatives_per_recording" not in shards or shards.get("--tasks") == own_tasks,
+             "shards_extra", f"'--tasks' = the preset's tasks {list(self.tasks)} beside --crop.negatives_per_recording "
+             "(no-event segments of untrained tasks would be trained on)")
         rows = [row for row, _ in self.ablations]
         need(len(set(rows)) == len(rows) and all(r.isidentifier() and r != "main" for r in rows), "ablations",
              "distinct row names (identifiers other than 'main', the main cab run)")
@@ -130,15 +138,34 @@ class StudyPreset:
         return asdict(self)
 
 
-#: the select stage's settings of the sweep method (CaB-When): the vision encoder frozen (the paper's
-#: default) or trained, and trained with a deeper, wider encoder (the model-size lever on the part that
-#: must read the boundary from pixels). Same data, steps and seed; the best by held-out dev F1 wins.
+#: the select stage's settings of the sweep method (CaB-When): the vision encoder trained, and trained with a deeper,
+#: wider encoder (the model-size lever on the part that must read the boundary from pixels). Same data, steps and
+#: seed; the best by dev step AP wins. The frozen encoder (the paper's default for a pretrained SigLIP) is not swept
+#: any more: a frozen *random* tower lost on every held-out curve measured (issue 18, docs/results/testbed_sweep.md:
+#: dev window AUROC 0.52 frozen vs 0.66 trained on the same bank-shaped shards).
 FULL_SWEEP = (
-    ("frozen", ("--model.freeze_vision", "true")),
     ("trained", ("--model.freeze_vision", "false")),
     ("trained_deep", ("--model.freeze_vision", "false", "--model.backbone.vision_hidden_size", "64",
                       "--model.backbone.vision_num_layers", "2", "--model.backbone.vision_intermediate_size", "128")),
 )
+#: the study's 8 tasks, 2 per group
+FULL_TASKS = ("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log", "mine:iron_ore",
+              "smelt:iron_ingot", "smelt:cooked_beef")
+#: noised experts of the banks' behaviour pool beside the six exports: 9 of 15 draws, so that with trained policies
+#: that rarely succeed about half of a bank's episodes still hold an event (the paper's banks: about half succeed)
+FULL_BANK_EXPERTS = tuple(f"expert:{k / 20:g}" for k in range(9))    # noise 0, 0.05, ..., 0.4
+#: issue 18's data flags, shaped like a bank: every recording runs the full 600 steps (the post-event stretch a
+#: bank scores), decision steps over the whole episode, and a recording without an event of the built tasks
+#: kept as 4 "no event" segments (shards built for the preset's tasks only)
+BANK_LIKE_RECORDINGS = ("--full_horizon", "true")
+
+
+def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
+    """build_shards.py overrides of bank-shaped training data for ``tasks``."""
+    return ("--crop.pre_event", "600", "--crop.post_buffer", "600", "--crop.negatives_per_recording", "4",
+            "--tasks", "[" + ", ".join(tasks) + "]")
+
+
 SWEEP_METHOD = "cab_when"
 
 PRESETS: dict[str, StudyPreset] = {
@@ -155,17 +182,18 @@ PRESETS: dict[str, StudyPreset] = {
         pipeline="study",
         ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
-        name="full", tasks=("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log",
-                            "mine:iron_ore", "smelt:iron_ingot", "smelt:cooked_beef"),
-        train_episodes_per_task=24, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500,
+        name="full", tasks=FULL_TASKS,
+        train_episodes_per_task=32, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500,
         global_batch_size=16,
-        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=4,
-        bank_horizon=0, bank_experts=("expert:0.1", "expert:0.4"), bootstrap=2000,
+        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6,
+        bank_horizon=0, bank_experts=FULL_BANK_EXPERTS, bootstrap=2000,
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
-        e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=4,
-        dev_passes=10, dev_examples=256, train_extra=(), frame_size=224, pipeline="study"),
+        e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=4,
+        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8"), frame_size=224,
+        pipeline="study", extra_train_noise=(0.4,), record_extra=BANK_LIKE_RECORDINGS,
+        shards_extra=bank_like_shards(FULL_TASKS)),
 }
 
 
@@ -191,9 +219,7 @@ PRESETS["learn"] = StudyPreset(
 #: builds every registered task's events). Half the episodes per level so the data stage stays short.
 PRESETS["learn_bank_like"] = replace(
     PRESETS["learn"], name="learn_bank_like", train_episodes_per_task=32, extra_train_noise=(0.4,),
-    dev_episodes_per_task=4, record_extra=("--full_horizon", "true"),
-    shards_extra=("--crop.pre_event", "600", "--crop.post_buffer", "600", "--crop.negatives_per_recording", "4",
-                  "--tasks", "[" + ", ".join(PRESETS["learn"].tasks) + "]"))
+    dev_episodes_per_task=4, record_extra=BANK_LIKE_RECORDINGS, shards_extra=bank_like_shards(PRESETS["learn"].tasks))
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),

@@ -57,6 +57,34 @@ class BuildBankConfig:
                 "seals the bank it writes)", self.seal)
 
 
+# --- vla_scripts/record_dagger.py ---------------------------------------------------------------------------------
+@dataclass
+class RecordDaggerConfig:
+    """``vla_scripts/record_dagger.py``: a trained policy's own episodes, labelled by the scripted expert."""
+
+    out: str = ""                         # the recordings folder (VPT mp4 + jsonl, sidecars, dagger.json)
+    export: str = ""                      # the export folder whose policy acts
+    tasks: list[str] = field(default_factory=list)      # single tasks to roll out (required)
+    episodes_per_task: int = 16           # episodes per task
+    seed: int = 100                       # base seed in the train range: one the training data does not use
+    expert_share: float = 0.0             # per step, execute the expert's label instead (DAgger's beta)
+    label_noise: float = 0.0              # behaviour noise of the labelling expert (0 = its best answer)
+    horizon: int = 0                      # 0 = T_max (600); shorter for smoke runs only
+    stride: int = 4                       # the policy's query stride (the deployed one)
+    batch_size: int = 8                   # episodes per policy call
+    greedy: bool = False                  # argmax the policy's tokens instead of sampling
+
+    def __post_init__(self) -> None:
+        require(bool(self.out), "out", "an output folder", self.out)
+        require(bool(self.export), "export", "an export folder", self.export)
+        require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)
+        require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
+        require(self.seed >= 0, "seed", "an integer >= 0", self.seed)
+        require(0.0 <= self.expert_share <= 1.0, "expert_share", "a share in [0, 1]", self.expert_share)
+        require(0.0 <= self.label_noise <= 1.0, "label_noise", "a level in [0, 1]", self.label_noise)
+        require(self.horizon >= 0, "horizon", "an integer >= 0 (0 = T_max)", self.horizon)
+
+
 # --- vla_scripts/export.py ----------------------------------------------------------------------------------------
 @dataclass
 class ExportConfig:

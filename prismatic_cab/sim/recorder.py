@@ -22,7 +22,12 @@ def stats_json(stats: dict) -> dict[str, int]:
 
 
 class EpisodeRecorder:
-    """Call ``step(action)`` instead of ``env.step`` to record it; ``close()`` publishes, ``abort()`` drops."""
+    """Call ``step(action)`` instead of ``env.step`` to record it; ``close()`` publishes, ``abort()`` drops.
+
+    ``step(action, label=...)`` executes ``action`` but writes ``label`` as the line's action (DAgger: the frame is
+    the state the executed actions led to, the line the expert's action for it); stats and events stay those of
+    the executed episode. The logger's key/button/hotbar bookkeeping follows the written stream, so a loader decodes
+    exactly the labels."""
 
     def __init__(self, env, out_dir: str | Path, name: str) -> None:
         self.env, self.name = env, name
@@ -31,7 +36,7 @@ class EpisodeRecorder:
         self.first_seen: dict[str, int] = {}
         self.start = stats_json(env.stats)
 
-    def step(self, action: dict):
+    def step(self, action: dict, label: dict | None = None):
         env, t = self.env, self.env.t
         gui_open, cursor = env.gui is not None, tuple(env.gui.cursor) if env.gui else (640.0, 360.0)
         p = env.player
@@ -41,7 +46,7 @@ class EpisodeRecorder:
         for key, value in now.items():
             if key not in self.first_seen and value > self.start.get(key, 0):
                 self.first_seen[key] = t
-        self.writer.add_line({**self.logger.fields(action, cursor), "isGuiOpen": gui_open,
+        self.writer.add_line({**self.logger.fields(action if label is None else label, cursor), "isGuiOpen": gui_open,
                               "isGuiInventory": gui_open and env.gui is not None and env.gui.screen == "inventory",
                               "yaw": p.yaw, "pitch": p.pitch, "xpos": p.x, "ypos": 64.0, "zpos": p.z, "tick": t,
                               "milli": 50 * t, "serverTick": t, "serverTickDurationMs": 1.0,

@@ -80,8 +80,11 @@ class TestbedEnv:
             self.recorder, self._record = EpisodeRecorder(self.env, *self._record), None
         return self._frame(self.env.render_frame(cursor=False))
 
-    def step(self, action: dict) -> Frame:
-        obs, _, _, _, _ = (self.recorder or self.env).step(action)
+    def step(self, action: dict, label: dict | None = None) -> Frame:
+        """Execute ``action``; a recording writes ``label`` in its place when given (``sim.recorder``)."""
+        if label is not None and self.recorder is None:
+            raise ValueError("TestbedEnv.step: a label is only written to a recording (record_to before reset)")
+        obs, _, _, _, _ = (self.env.step(action) if self.recorder is None else self.recorder.step(action, label))
         return self._frame(obs["image"])
 
     def close(self, keep: bool = True) -> None:

@@ -25,6 +25,11 @@ sub-task has succeeded and the last one is active: nothing after that can change
 (banks keep the full horizon); ``stop_on_first_success`` ends it once sub-task 1 has succeeded (the
 switching-OFF references that give E2 its offline t*).
 
+Expert labels (DAgger, ``make_labeller``): a second actor is asked at every step what it would do; a recording
+writes that label as the step's action while the executed action stays the policy's -- or, with probability
+``expert_share`` per step (a generator seeded by the episode seed), the label itself is executed (DAgger's
+beta-mixture). So the recorded frames are the states the policy visits and the lines the expert's answers.
+
 ``drop_unpublished_recordings``: when a run stops with episodes still recording (a refusal, a full
 disk), their recordings are dropped -- without failing a second time (on a full disk the writer's
 own close fails too) and without leaving the writer's temporary files.
@@ -76,8 +81,11 @@ class _Running:
     """One environment's state between steps."""
 
     def __init__(self, spec: EpisodeSpec, env: EvalEnv, policy: EvalPolicy, frame: Frame, switching: str,
-                 rule: SwitchRule | None, actor: Callable[[], dict] | None) -> None:
-        self.spec, self.env, self.policy, self.actor = spec, env, policy, actor
+                 rule: SwitchRule | None, actor: Callable[[], dict] | None,
+                 labeller: Callable[[], dict] | None = None) -> None:
+        self.spec, self.env, self.policy, self.actor, self.labeller = spec, env, policy, actor, labeller
+        self.mix = np.random.default_rng([int(spec.seed), 0xDA66E4])   # DAgger's per-step expert/policy draw
+        self.expert_steps = 0
         self.finished = False
         self.history = [self._prep(frame)]
         self.pending: list[tuple[dict, float]] = []
@@ -156,6 +164,7 @@ class _Schedule:
     learnable: object
     stop_on_success: bool
     stop_on_first_success: bool
+    expert_share: float = 0.0
 
 
 def _check_switching(switching: str, rule: SwitchRule | None) -> None:
@@ -166,14 +175,15 @@ def _check_switching(switching: str, rule: SwitchRule | None) -> None:
 
 
 def _start_group(policy: EvalPolicy, group: list[EpisodeSpec], make_env, make_actor,
-                 schedule: _Schedule) -> list[_Running]:
+                 schedule: _Schedule, make_labeller=None) -> list[_Running]:
     """Reset one environment per spec (in order) and wrap each in its running state."""
     running = []
     for spec in group:
         env = make_env(spec)
         frame = env.reset(spec.seed)
         actor = make_actor(spec, env) if make_actor is not None else None
-        running.append(_Running(spec, env, policy, frame, schedule.switching, schedule.rule, actor))
+        labeller = make_labeller(spec, env) if make_labeller is not None else None
+        running.append(_Running(spec, env, policy, frame, schedule.switching, schedule.rule, actor, labeller))
     return running
 
 
@@ -224,7 +234,14 @@ def _requery_switched(switched: list[_Running], ask: Callable[[list[_Running]], 
 def _step_envs(live: list[_Running], schedule: _Schedule) -> None:
     """Execute each live episode's action (its actor's under scripted control) and apply the stop rules."""
     for r in live:
-        frame = r.env.step(r.actor() if r.actor is not None else r.action)
+        action = r.actor() if r.actor is not None else r.action
+        if r.labeller is None:
+            frame = r.env.step(action)
+        else:   # DAgger: the expert's label is written; executed with probability expert_share
+            label = r.labeller()
+            if r.mix.random() < schedule.expert_share:
+                action, r.expert_steps = label, r.expert_steps + 1
+            frame = r.env.step(action, label)
         if r.reads_scores():   # preprocessing (a JPEG round trip per frame) only for a policy to read
             r.observe(frame)
         r.finished = (schedule.stop_on_success and r.env.active == len(r.spec.tasks) - 1
@@ -255,23 +272,32 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
                  seed: int = 0, batch_size: int = 8, learnable=None,
                  on_done: Callable[[EpisodeResult, EvalEnv], None] | None = None,
                  make_actor: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
+                 make_labeller: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
+                 expert_share: float = 0.0,
                  stop_on_success: bool = False, stop_on_first_success: bool = False,
                  progress: bool = False) -> tuple[list[EpisodeResult], dict]:
     """Roll every spec out to its horizon (or, with ``stop_on_success``, until every sub-task succeeded);
     ``on_done`` sees each result as soon as its group ends. ``make_actor(spec, env)`` (called after the
-    reset) gives scripted control: its actions are executed, the policy only scores."""
+    reset) gives scripted control: its actions are executed, the policy only scores. ``make_labeller(spec, env)``
+    gives expert labels (DAgger, module docstring): written to the env's recording, executed with probability
+    ``expert_share``; ``EpisodeResult.extra["expert_steps"]`` counts the steps that executed the label."""
     _check_switching(switching, rule)
+    if not 0.0 <= expert_share <= 1.0 or (expert_share > 0.0 and make_labeller is None):
+        raise ValueError(f"expert_share: expected a share in [0, 1] with make_labeller given, got {expert_share!r}")
+    if make_labeller is not None and make_actor is not None:
+        raise ValueError("make_labeller: expert labels are for learned control (make_actor given)")
     schedule = _Schedule(switching, rule, stride, greedy, rule.kernel if rule is not None else "full", learnable,
-                         stop_on_success, stop_on_first_success)
+                         stop_on_success, stop_on_first_success, float(expert_share))
     results, env_steps, start = [], 0, time.perf_counter()
     bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
     for lo in range(0, len(specs), batch_size):
         group = specs[lo: lo + batch_size]
         generator = torch.Generator(device=policy.device).manual_seed(int(seed) * 1_000_003 + group[0].seed)
-        running = _start_group(policy, group, make_env, make_actor, schedule)
+        running = _start_group(policy, group, make_env, make_actor, schedule, make_labeller)
         env_steps += _run_group(policy, running, generator, schedule)
         for r in running:
-            result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores))
+            extra = {"expert_steps": r.expert_steps} if r.labeller is not None else {}
+            result = EpisodeResult(r.spec, r.env.first_success, r.switch_steps, r.scores, len(r.scores), extra)
             results.append(result)
             if on_done is not None:
                 on_done(result, r.env)

@@ -51,3 +51,23 @@ def make_export(out: Path, cfg, seed: int = 0, jpeg_quality: int | None = 90) ->
     prep = FramePreprocessing(policy.vlm.config.vision_config.image_size, jpeg_quality)
     write_export(policy, trainable_state(policy), prep, out, {"source": f"random tiny policy, seed {seed}"})
     return Path(out)
+
+
+def fill_disk_after(monkeypatch, lines: int = 5) -> None:
+    """Every recording writer hits a full disk at its ``lines``-th line, and its own cleanup fails again (as a real
+    full disk does: the container and log flush on abort); ``monkeypatch.undo()`` frees the disk."""
+    import errno
+
+    from prismatic_cab.data.vpt import writer as writer_module
+    add_line = writer_module.RecordingWriter.add_line
+
+    def full_after(self, line):
+        if self.num_lines == lines:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        add_line(self, line)
+
+    def abort_fails_too(self):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(writer_module.RecordingWriter, "add_line", full_after)
+    monkeypatch.setattr(writer_module.RecordingWriter, "abort", abort_fails_too)

@@ -10,7 +10,6 @@ free space, even when the writer's cleanup fails too, and leaves no ``.tmp`` fil
 
 from __future__ import annotations
 
-import errno
 import importlib.util
 import json
 import shutil
@@ -18,10 +17,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from eval_fixtures import fill_disk_after
 
 from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.data.preprocess import FramePreprocessing
-from prismatic_cab.data.vpt import writer as writer_module
 from prismatic_cab.eval.detection.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_episode
 from prismatic_cab.eval.detection.bank_builder import build_bank
 from prismatic_cab.util.cli import run_cli
@@ -115,18 +114,7 @@ def test_a_hand_written_bank_is_read_once_sealed_with_the_cli(bank, capsys):
 
 def test_a_full_disk_during_a_build_is_one_line_and_leaves_no_tmp(tmp_path, monkeypatch):
     out = tmp_path / "bank"
-    add_line = writer_module.RecordingWriter.add_line
-
-    def full_after_five(self, line):
-        if self.num_lines == 5:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        add_line(self, line)
-
-    def abort_fails_too(self):   # on a full disk the writer's own cleanup flushes, and fails again
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(writer_module.RecordingWriter, "add_line", full_after_five)
-    monkeypatch.setattr(writer_module.RecordingWriter, "abort", abort_fails_too)
+    fill_disk_after(monkeypatch, 5)
     with pytest.raises(ValueError) as err:
         build_bank(out, "dev", TASKS, 1, ["expert:0.0"], horizon=12, progress=False)
     msg = str(err.value)

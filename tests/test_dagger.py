@@ -6,7 +6,7 @@ import json
 
 import pytest
 from conftest import tiny_config
-from eval_fixtures import make_export
+from eval_fixtures import fill_disk_after, make_export
 
 from prismatic_cab.data.vpt.writer import ActionLogger
 from prismatic_cab.eval.closed_loop.dagger import SETTINGS_FILE, SUMMARY_FILE, record_dagger
@@ -95,3 +95,15 @@ def test_record_dagger_folder_resumes_and_refuses_other_settings(policy, tmp_pat
     assert {p: p.stat().st_mtime_ns for p in out.glob("*.mp4")} == stamp   # done episodes are not rolled out again
     with pytest.raises(ValueError, match=f"{SETTINGS_FILE}.*expert_share"):
         record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.25, horizon=HORIZON)
+
+
+def test_a_stop_mid_rollout_drops_the_unpublished_recordings_and_the_rerun_resumes(policy, tmp_path, monkeypatch):
+    """The policy path of every recorded rollout (banks and DAgger share it: ``closed_loop.recorded``)."""
+    out = tmp_path / "dagger"
+    fill_disk_after(monkeypatch, 5)
+    with pytest.raises(OSError):
+        record_dagger(out, policy.export_dir, [TASK], 2, seed=101, horizon=HORIZON)
+    assert not [p for p in out.rglob("*") if ".tmp" in p.name] and not list(out.rglob("*.mp4"))
+    monkeypatch.undo()
+    summary = record_dagger(out, policy.export_dir, [TASK], 2, seed=101, horizon=HORIZON)
+    assert len(summary["episodes"]) == 2 and len(list(out.glob("*.mp4"))) == 2

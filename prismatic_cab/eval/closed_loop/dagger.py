@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 
 from prismatic_cab.data.tasks import get_task
-from prismatic_cab.eval.closed_loop.envs import TestbedEnv
+from prismatic_cab.eval.closed_loop.recorded import check_settings, record_policy_episodes, sidecar
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json
@@ -50,7 +50,6 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
                   expert_share: float = 0.0, label_noise: float = 0.0, horizon: int | None = None, stride: int = 4,
                   batch_size: int = 8, greedy: bool = False, progress: bool = False) -> dict:
     """Record (or resume) the DAgger folder ``out``; returns its summary (also ``out/dagger.json``)."""
-    from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
     from prismatic_cab.eval.exported.policy import EvalPolicy
     from prismatic_cab.sim.experts import make_expert
 
@@ -63,53 +62,21 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
     plan = plan_dagger(tasks, episodes_per_task, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
-        _check_settings(out / SETTINGS_FILE, settings)
+        check_settings(out / SETTINGS_FILE, settings, "folder")
         atomic_write_json(out / SETTINGS_FILE, settings)
-        todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
-        by_key, recording = {j["recording"]: j for j in todo}, {}
-
-        def make_env(spec):
-            env = recording[spec.key] = TestbedEnv(spec.tasks, max_steps=horizon)
-            env.record_to(out, spec.key)
-            return env
-
-        def done(result, env):
-            env.close()
-            del recording[result.spec.key]
-            atomic_write_json(_sidecar(out, result.spec.key), {
-                **by_key[result.spec.key], "t_star": result.first_success[0], "length": result.length,
-                "expert_steps": result.extra["expert_steps"]})
-
+        todo = [j for j in plan if not sidecar(out, j["recording"]).is_file()]
         if todo:
-            policy = EvalPolicy.load(export)
-            specs = [EpisodeSpec(j["recording"], (j["task"],), j["seed"]) for j in todo]
-            try:
-                run_episodes(policy, specs, make_env, switching="off", stride=stride, greedy=greedy,
-                             seed=seed, batch_size=batch_size, on_done=done, expert_share=expert_share,
-                             make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise),
-                             progress=progress)
-            except BaseException:
-                drop_unpublished_recordings(recording.values())
-                raise
-        episodes = [json.loads(_sidecar(out, j["recording"]).read_text()) for j in plan]
+            record_policy_episodes(
+                out, EvalPolicy.load(export), todo, horizon,
+                lambda job, result: {**job, "t_star": result.first_success[0], "length": result.length,
+                                     "expert_steps": result.extra["expert_steps"]},
+                switching="off", stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
+                expert_share=expert_share, progress=progress,
+                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise))
+        episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]
         steps = sum(e["length"] for e in episodes)
         summary = {"settings": settings, "episodes": episodes,
                    "success_rate": sum(e["t_star"] is not None for e in episodes) / len(episodes),
                    "executed_expert_share": sum(e["expert_steps"] for e in episodes) / max(steps, 1)}
         atomic_write_json(out / SUMMARY_FILE, summary)
     return summary
-
-
-def _sidecar(out: Path, recording: str) -> Path:
-    return out / f"{recording}.episode.json"
-
-
-def _check_settings(path: Path, settings: dict) -> None:
-    if not path.is_file():
-        return
-    before = json.loads(path.read_text())
-    changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
-    if changed:
-        raise ValueError(f"{path}: this folder was started with other settings ({', '.join(changed)}: "
-                         f"{[before.get(k) for k in changed]} -> {[settings.get(k) for k in changed]}); "
-                         "use another --out")

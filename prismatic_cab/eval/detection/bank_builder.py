@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.eval.closed_loop.envs import TestbedEnv, instruction_of
+from prismatic_cab.eval.closed_loop.recorded import check_settings, record_policy_episodes, sidecar
 from prismatic_cab.eval.detection.bank import BANK_FILE, SEAL_FIELD, Bank, BankError, read_bank_json, sealed_bank_json
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
@@ -84,10 +85,6 @@ def plan_bank(split: str, tasks: list[str], episodes_per_task: int, behaviours: 
     return plan
 
 
-def _sidecar(out: Path, recording: str) -> Path:
-    return out / f"{recording}.episode.json"
-
-
 def _episode_record(job: dict, first_success: list, length: int) -> dict:
     return {**job, "instruction": instruction_of(job["task"]), "t_star": first_success[0], "length": length}
 
@@ -110,37 +107,18 @@ def _expert_job(args) -> dict:
         drop_unpublished_recordings([env])   # never fails again (a full disk fails the writer's abort too)
         raise
     record = _episode_record(job, env.first_success, env.max_steps)
-    atomic_write_json(_sidecar(Path(out), job["recording"]), record)
+    atomic_write_json(sidecar(Path(out), job["recording"]), record)
     return record
 
 
 def _export_jobs(out: Path, export: str, jobs: list[dict], stride: int, batch_size: int, horizon: int | None,
                  progress: bool) -> None:
-    from prismatic_cab.eval.closed_loop.rollout import EpisodeSpec, drop_unpublished_recordings, run_episodes
     from prismatic_cab.eval.exported.policy import EvalPolicy
 
-    policy = EvalPolicy.load(export)
-    by_key = {j["recording"]: j for j in jobs}
-    recording = {}   # key -> env of an episode whose recording is not published yet
-
-    def make_env(spec):
-        env = recording[spec.key] = TestbedEnv(spec.tasks, max_steps=horizon)
-        env.record_to(out, spec.key)
-        return env
-
-    def done(result, env):
-        env.close()
-        del recording[result.spec.key]
-        job = by_key[result.spec.key]
-        atomic_write_json(_sidecar(out, job["recording"]), _episode_record(job, result.first_success, result.length))
-
-    specs = [EpisodeSpec(j["recording"], (j["task"],), j["seed"]) for j in jobs]
-    try:
-        run_episodes(policy, specs, make_env, switching="off", stride=stride, batch_size=batch_size,
-                     seed=jobs[0]["seed"] if jobs else 0, on_done=done, progress=progress)
-    except BaseException:
-        drop_unpublished_recordings(recording.values())
-        raise
+    record_policy_episodes(out, EvalPolicy.load(export), jobs, horizon,
+                           lambda job, result: _episode_record(job, result.first_success, result.length),
+                           switching="off", stride=stride, batch_size=batch_size,
+                           seed=jobs[0]["seed"] if jobs else 0, progress=progress)
 
 
 def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str],
@@ -157,14 +135,7 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     plan = plan_bank(split, tasks, episodes_per_task, behaviours, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
-        settings_path = out / SETTINGS_FILE
-        if settings_path.is_file():
-            before = json.loads(settings_path.read_text())
-            changed = sorted(k for k in set(before) | set(settings) if before.get(k) != settings.get(k))
-            if changed:
-                raise ValueError(f"{settings_path}: this bank was started with other settings ({', '.join(changed)}: "
-                                 f"{[before.get(k) for k in changed]} -> {[settings.get(k) for k in changed]}); "
-                                 "use another --out")
+        check_settings(out / SETTINGS_FILE, settings, "bank")
         try:
             episodes = _build(out, plan, settings, split, workers, stride, batch_size, horizon, progress)
         except OSError as err:
@@ -186,7 +157,7 @@ def _build(out: Path, plan: list[dict], settings: dict, split: str, workers: int
            horizon: int | None, progress: bool) -> list[dict]:
     """Roll out the plan's missing episodes and write the sealed ``bank.json`` (the folder is held)."""
     atomic_write_json(out / SETTINGS_FILE, settings)
-    todo = [j for j in plan if not _sidecar(out, j["recording"]).is_file()]
+    todo = [j for j in plan if not sidecar(out, j["recording"]).is_file()]
     experts = [(str(out), j, horizon) for j in todo if j["behaviour"].startswith("expert:")]
     if experts:
         if workers > 1:
@@ -199,7 +170,7 @@ def _build(out: Path, plan: list[dict], settings: dict, split: str, workers: int
     for export in sorted({j["behaviour"] for j in todo if j["behaviour"].startswith("export:")}):
         jobs = [j for j in todo if j["behaviour"] == export]
         _export_jobs(out, export.split(":", 1)[1], jobs, stride, batch_size, horizon, progress)
-    episodes = [json.loads(_sidecar(out, j["recording"]).read_text()) for j in plan]
+    episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]
     atomic_write_json(out / BANK_FILE, sealed_bank_json(out, split, episodes, settings=settings))
     return episodes
 

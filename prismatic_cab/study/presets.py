@@ -37,6 +37,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
+from prismatic_cab.study.runner import listing
+
 METHODS = ("binary", "hazard", "progress", "signed_distance", "cab_when", "cab")
 BPT_METHODS = ("cab_when", "cab")
 
@@ -124,8 +126,7 @@ class StudyPreset:
                  "overrides as '--field', 'value' pairs")
         need(all(0.0 <= x <= 1.0 for x in self.extra_train_noise), "extra_train_noise", "levels in [0, 1]")
         shards = dict(zip(self.shards_extra[::2], self.shards_extra[1::2]))
-        own_tasks = "[" + ", ".join(self.tasks) + "]"
-        need("--crop.negatives_per_recording" not in shards or shards.get("--tasks") == own_tasks,
+        need("--crop.negatives_per_recording" not in shards or shards.get("--tasks") == listing(self.tasks),
              "shards_extra", f"'--tasks' = the preset's tasks {list(self.tasks)} beside --crop.negatives_per_recording "
              "(no-event segments of untrained tasks would be trained on)")
         rows = [row for row, _ in self.ablations]
@@ -163,7 +164,7 @@ BANK_LIKE_RECORDINGS = ("--full_horizon", "true")
 def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
     """build_shards.py overrides of bank-shaped training data for ``tasks``."""
     return ("--crop.pre_event", "600", "--crop.post_buffer", "600", "--crop.negatives_per_recording", "4",
-            "--tasks", "[" + ", ".join(tasks) + "]")
+            "--tasks", listing(tasks))
 
 
 SWEEP_METHOD = "cab_when"

@@ -11,8 +11,10 @@ with ``make_expert(seed=episode seed, noise=label_noise)`` asked at every step; 
 expert's label as the line's action (``sim.recorder``), and executes it instead of the policy's with probability
 ``expert_share`` per step (DAgger's beta; 0 = pure policy states). Events and t* come from the executed episode's
 counters, as for any recording, so ``build_shards.py`` reads the folder as it is. Seeds are train-split seeds
-(``sim.seeds``) with their own base seed: pick one the training data does not use (the study's recordings use
-``data_seed`` and ``data_seed + 1 + i``). The folder is resumable: an episode is done once its
+(``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train seeds by another
+rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed + 1 + i``), and
+the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every ``make_demo_data`` seed of
+base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are not. The folder is resumable: an episode is done once its
 ``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome and the share of
 steps that executed the label) is written at the end, and a rerun with other settings is refused.
 """

@@ -14,9 +14,10 @@ counters, as for any recording, so ``build_shards.py`` reads the folder as it is
 (``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train seeds by another
 rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed + 1 + i``), and
 the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every ``make_demo_data`` seed of
-base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are not. The folder is resumable: an episode is done once its
-``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome and the share of
-steps that executed the label) is written at the end, and a rerun with other settings is refused.
+base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are not.
+The folder is resumable: an episode is done once its
+``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome and the share of steps
+that executed the label) is written at the end, and a rerun with other settings is refused.
 """
 
 from __future__ import annotations

@@ -108,3 +108,30 @@ def test_bank_summary_is_in_split_order_whichever_build_finished_first(tmp_path,
     monkeypatch.setattr(stages, "run_commands", lambda *a, **k: {"test": rates, "dev": rates})   # test done first
     _, summary = stages.stage_banks(tmp_path, get_preset("smoke"))
     assert list(summary) == ["dev", "test"] and summary["dev"]["episodes"] == 4
+
+
+def test_a_data_stage_stopped_at_its_shards_does_not_record_again(tmp_path, monkeypatch):
+    ran = []
+
+    def fake_run(stage, out, named, parallel, on_done=None):
+        (name, cmd), = named
+        ran.append(name)
+        if name == "shards" and ran.count("shards") == 1:
+            raise StageError("stopped")                      # the study killed while it builds shards
+        return {name: {"episodes": 3, "events": 1}}
+
+    monkeypatch.setattr(stages, "run_commands", fake_run)
+    p = get_preset("smoke")
+    with pytest.raises(StageError, match="stopped"):
+        stages.stage_data(tmp_path, p)
+    assert ran == ["recordings", "shards"]
+    cmds, summary = stages.stage_data(tmp_path, p)
+    assert ran[2:] == ["shards", "dev_recordings", "dev_shards"]          # the recordings not again
+    assert summary["recordings"] == {"episodes": 3, "events": 1} and len(cmds) == 4
+    stages.stage_data(tmp_path, p)                          # every command marked: nothing runs
+    assert len(ran) == 5
+    marker = tmp_path / "data" / "recordings.done"          # a marker of another command is refused, not reused
+    saved = json.loads(marker.read_text())
+    marker.write_text(json.dumps({**saved, "command": saved["command"] + ["--noise", "0.9"]}))
+    with pytest.raises(StageError, match="recordings.done: holds the result of another command"):
+        stages.stage_data(tmp_path, p)

@@ -113,6 +113,27 @@ class SelectionChoice:
         return cls(**values)
 
 
+def run_marked(stage: str, out: Path, key: str, cmd: list[str]) -> dict:
+    """Run one command of a stage unless ``DIR/<stage>/<key>.done`` holds its result already.
+
+    Why: the data stage's recordings take most of an hour each at the ``full`` preset's size, and a study stopped
+    while it builds shards would otherwise record every episode again. The marker keeps the command as run, less
+    the interpreter and the script's folder (a rerun from another checkout is the same command); a marker of
+    another command is refused, since its folder holds that command's output.
+    """
+    marker, as_run = out / stage / f"{key}.done", [Path(cmd[1]).name, *cmd[2:]]
+    if marker.exists():
+        saved = json.loads(marker.read_text())
+        if saved["command"] != as_run:
+            raise StageError(f"{marker}: holds the result of another command ({' '.join(saved['command'])}), "
+                             f"not of '{' '.join(as_run)}'; remove it (and what it made) to run this one")
+        print(f"   [{stage}] {key}: done, skipped", flush=True)
+        return saved["result"]
+    result = run_commands(stage, out, [(key, cmd)], 1)[key]
+    atomic_write_text(marker, json.dumps({"command": as_run, "result": result}))
+    return result
+
+
 def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     """Training recordings and shards, and the held-out dev shards (dev-split seeds) of the trainings' dev curves.
     Further noise levels (``extra_train_noise``) are recorded into sub-folders the shard build reads with the rest."""
@@ -126,11 +147,11 @@ def stage_data(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
                   "--seed", str(seed), "--tasks", listing(p.tasks), "--workers", str(p.workers),
                   "--noise", str(noise), "--split", split, *p.record_extra]
             key = f"{name}recordings" + ("" if folder == rec else f"_{folder.name}")
-            summary[key] = run_commands("data", out, [(key, c1)], 1)[key]
+            summary[key] = run_marked("data", out, key, c1)
             cmds.append(c1)
         c2 = [PY, str(SCRIPTS / "build_shards.py"), "--input", str(rec), "--output", str(shards),
               "--workers", str(p.workers), "--frame_size", str(p.frame_size), "--overwrite", "true", *p.shards_extra]
-        built = run_commands("data", out, [(f"{name}shards", c2)], 1)[f"{name}shards"]
+        built = run_marked("data", out, f"{name}shards", c2)
         cmds.append(c2)
         summary[f"{name}shards"] = {k: built.get(k) for k in ("events", "segments_per_split", "events_per_group")}
     return cmds, summary

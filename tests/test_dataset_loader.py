@@ -17,6 +17,7 @@ from prismatic_cab.data.dataset import CropDataset, ShardError
 from prismatic_cab.data.loader import ShardLoader
 from prismatic_cab.data.sampler import GlobalBatchSchedule, accumulation_steps
 from prismatic_cab.data.shards.builder import build_shards
+from prismatic_cab.data.shards.format import load_npy
 from prismatic_cab.data.vpt.synthetic import SyntheticSpec, write_synthetic_recording
 from prismatic_cab.models.text import ByteTokenizer
 
@@ -258,3 +259,18 @@ def test_window_repeat_lists_in_window_examples_r_times_and_nothing_else(shards)
     assert sum(b.values()) > len(a)
     with pytest.raises(ValueError, match="data.window_repeat"):
         dataset(shards, window_repeat=0)
+
+
+def test_action_targets_are_the_examples_own_targets_without_decoding_frames(shards):
+    ds = dataset(shards)
+    for i in (0, len(ds) // 2, len(ds) - 1):
+        button_ids, mouse_ids, valid = ds.action_targets(i)
+        item = ds[i]
+        assert np.array_equal(button_ids, item["button_ids"]) and np.array_equal(mouse_ids, item["mouse_ids"])
+        assert np.array_equal(valid, item["step_mask"]) and ds.task_of(i) == "mine:oak_log"
+        s, t = (int(x) for x in ds.examples[i])                 # against the stored table, read here
+        meta = ds.segments[s]["meta"]
+        table = load_npy(ds._read(ds.segments[s], "actions.npy"))
+        rows = np.arange(t, min(t + 6, meta["stop"])) - meta["start"]
+        assert np.array_equal(button_ids[valid], table[rows, 0]) and np.array_equal(mouse_ids[valid], table[rows, 1])
+    assert not ds.action_targets(len(ds) - 1)[2].all()       # the last example runs past its segment

@@ -11,7 +11,7 @@ import torch
 from test_training import ROOT, base_args, in_process, torchrun
 
 from prismatic_cab.completion.bpt import BPTVocab
-from prismatic_cab.training.dev_pass import dev_example_indices, phase_of
+from prismatic_cab.training.dev_pass import action_controls, dev_example_indices, phase_of
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.util.ranking import auroc
 
@@ -42,6 +42,10 @@ def test_dev_pass_logs_every_interval_and_the_last_step_and_leaves_training_bit_
         parts = {k[len("dev_loss_"):] for k in r if k.startswith("dev_loss_")}
         assert parts == {k[len("loss_"):] for k in train_b[0] if k.startswith("loss_")}
     assert dev_b[0]["dev_loss"] != dev_b[-1]["dev_loss"]      # the model moved between passes
+    controls = {k: v for k, v in dev_b[0].items() if k.startswith("dev_control_")}   # the same every pass
+    assert set(controls) == {f"dev_control_{p}{c}" for p in ("button", "mouse") for c in ("", "_task")}
+    assert all({k: r[k] for k in controls} == controls for r in dev_b)
+    assert 0 <= controls["dev_control_button_task"] <= controls["dev_control_button"]
     # the pass is a pure function of the weights: rerunning it on the trained model gives the last record again
     ctx = init_distributed("cpu", "gloo")
     try:
@@ -95,3 +99,35 @@ def test_auroc_counts_ties_half():
     assert auroc(np.array([3.0, 2.0, 2.0, 1.0]), np.array([1, 1, 0, 0])) == pytest.approx(0.875)
     assert np.isnan(auroc(np.array([1.0, 2.0]), np.array([0, 0])))
     assert ROOT.exists()
+
+
+class LabelsOnly:
+    """A dataset stand-in with targets and tasks only (``action_controls`` decodes no frame)."""
+
+    def __init__(self, rows):
+        self.rows = rows   # (task, button ids, mouse ids, step mask) per example
+
+    def action_targets(self, i):
+        _, b, m, valid = self.rows[i]
+        return np.array(b), np.array(m), np.array(valid)
+
+    def task_of(self, i):
+        return self.rows[i][0]
+
+
+def test_action_controls_are_the_losses_of_the_best_constant_and_of_the_best_task_lookup():
+    data = LabelsOnly([("mine", [1, 1], [5, 5], [True, True]), ("mine", [2, 2], [5, 6], [True, True]),
+                       ("craft", [3, 3], [7, 7], [True, True]), ("craft", [3, 9], [7, 9], [True, False])])
+    controls = action_controls(data, np.array([0, 1, 2, 3]))
+    # buttons 1,1,2,2 (mine) and 3,3,3 (craft; the masked 9 is no target): the best constant is their frequencies
+    freq = np.array([2, 2, 3]) / 7
+    assert controls["dev_control_button"] == pytest.approx(-(freq * np.log(freq)).sum())
+    assert controls["dev_control_button_task"] == pytest.approx(4 / 7 * np.log(2))       # craft: always 3
+    mouse = np.array([3, 1, 3]) / 7                                                        # 5,5,5,6 | 7,7,7
+    assert controls["dev_control_mouse"] == pytest.approx(-(mouse * np.log(mouse)).sum())
+    assert controls["dev_control_mouse_task"] == pytest.approx(
+        4 / 7 * -(0.75 * np.log(0.75) + 0.25 * np.log(0.25)))
+    # no constant distribution does better than the fitted one on the same labels
+    labels = np.array([1, 1, 2, 2, 3, 3, 3])
+    for q in (np.array([0.3, 0.3, 0.4]), np.array([0.2, 0.2, 0.6])):
+        assert -np.log(q[labels - 1]).mean() > controls["dev_control_button"]

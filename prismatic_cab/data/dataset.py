@@ -116,6 +116,27 @@ class CropDataset(torch.utils.data.Dataset):
             table = self._tables[s] = load_npy(self._read(seg, "actions.npy"))
         return table
 
+    def action_targets(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Example ``index``'s chunk targets without its frames: (button ids, mouse ids, step mask), each (C,)."""
+        s, t = (int(x) for x in self.examples[index])
+        seg = self.segments[s]
+        meta = seg["meta"]
+        try:
+            table = self._actions(s, seg)
+        except ShardError:
+            raise
+        except Exception as err:  # numpy decoding errors
+            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: actions.npy: corrupt data "
+                             f"({err})") from err
+        steps = t + np.arange(self.chunk_len)
+        valid = steps < meta["stop"]
+        rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
+        return np.where(valid, table[rows, 0], 0), np.where(valid, table[rows, 1], 0), valid
+
+    def task_of(self, index: int) -> str:
+        """The task id of example ``index``'s segment (the instruction it is shown is one of its paraphrases)."""
+        return self.segments[int(self.examples[index][0])]["meta"]["task"]
+
     def label_t_star(self, index: int, meta: dict) -> int | None:
         """The t* example ``index``'s labels use: the stored one, or jittered from (seed, index) and clipped
         to the stored segment; None for a "no event" segment."""
@@ -132,22 +153,18 @@ class CropDataset(torch.utils.data.Dataset):
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
         meta = seg["meta"]
-        member = "frames.jpgs"   # the member being read: a corrupt sample is refused naming its first bad member
         try:
             offsets = meta["frame_offsets"]
             lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
             frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],
                                                       offsets[i - meta["start"] + 1])) for i in lines])
-            member = "actions.npy"
-            table = self._actions(s, seg)
         except ShardError:
             raise
         except Exception as err:  # PIL / numpy decoding errors
-            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: {member}: corrupt data "
+            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: frames.jpgs: corrupt data "
                              f"({err})") from err
+        button_ids, mouse_ids, valid = self.action_targets(index)
         steps = t + np.arange(self.chunk_len)
-        valid = steps < meta["stop"]
-        rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
         label_t_star = self.label_t_star(index, meta)
         offsets_d = np.full_like(steps, NO_EVENT) if label_t_star is None else steps - label_t_star
         task = get_task(meta["task"])
@@ -155,8 +172,8 @@ class CropDataset(torch.utils.data.Dataset):
         return {
             "frames": frames,
             "text_ids": self.tokenizer.encode_instruction(task.instructions[choice], self.max_text_len),
-            "button_ids": np.where(valid, table[rows, 0], 0),
-            "mouse_ids": np.where(valid, table[rows, 1], 0),
+            "button_ids": button_ids,
+            "mouse_ids": mouse_ids,
             "bpt_ids": self.vocab.labels(offsets_d),
             "event_offset": offsets_d,
             "step_mask": valid,

@@ -23,6 +23,11 @@ Choices where the issue is silent (written down here):
 - The window AUROC reads position 0 of each chunk only: the decision step itself, which How-ON reads
   before any teacher-forced BPT token (later positions see the label of the step before).
 - Labels use the clean t* (no ``t_star_jitter``): a held-out curve measures the event, not the ablation.
+- The action losses come with their constant controls (``action_controls``), as a detector's AUROC comes with
+  0.5: ``dev_control_{button,mouse}`` is the entropy of the dev examples' own labels (the loss of the best
+  single distribution, fit to the dev set itself) and ``dev_control_{button,mouse}_task`` the entropy given the
+  example's task (the best instruction lookup). A ``dev_loss_button`` above them means the action head has not
+  learned to read the frames. Optimistic on purpose (no train/dev shift), and without label smoothing.
 """
 
 from __future__ import annotations
@@ -62,6 +67,32 @@ def phase_of(labels: torch.Tensor, vocab: BPTVocab) -> torch.Tensor:
     return phase
 
 
+def entropy(counts: np.ndarray) -> float:
+    """Entropy in nats of a histogram (zero bins ignored)."""
+    p = counts[counts > 0] / counts.sum()
+    return float(-(p * np.log(p)).sum())
+
+
+def action_controls(dataset: CropDataset, indices: np.ndarray) -> dict[str, float]:
+    """The action losses' constant controls on the dev examples ``indices`` (module docstring), from their
+    targets alone (no frame decoded); the same on every rank."""
+    labels: dict[str, list] = {"button": [], "mouse": []}
+    tasks: list[str] = []
+    for i in indices:
+        button_ids, mouse_ids, valid = dataset.action_targets(int(i))
+        labels["button"].append(button_ids[valid])
+        labels["mouse"].append(mouse_ids[valid])
+        tasks += [dataset.task_of(int(i))] * int(valid.sum())
+    tasks_arr, out = np.asarray(tasks), {}
+    for part, rows in labels.items():
+        ids = np.concatenate(rows)
+        out[f"dev_control_{part}"] = entropy(np.unique(ids, return_counts=True)[1])
+        out[f"dev_control_{part}_task"] = sum(
+            (tasks_arr == task).mean() * entropy(np.unique(ids[tasks_arr == task], return_counts=True)[1])
+            for task in np.unique(tasks_arr))
+    return out
+
+
 class DevPass:
     """Builds the dev examples once; ``run`` evaluates them and returns the metrics record of a step."""
 
@@ -69,6 +100,7 @@ class DevPass:
         self.cfg, self.ctx, self.dataset, self.collate, self.bpt = cfg, ctx, dataset, collate, is_bpt
         self.parts: list[str] = []   # the loss parts, in the order of the summed vector (set by the first batch)
         self.indices = dev_example_indices(len(dataset), cfg.dev_examples, cfg.seed)
+        self.controls = action_controls(dataset, self.indices)
         per_rank = cfg.per_device_batch_size
         global_batch = per_rank * ctx.world_size
         self.num_batches = -(-len(self.indices) // global_batch)
@@ -143,6 +175,7 @@ class DevPass:
         record = {"step": step, "dev_loss": float(part_sums.sum() / max(part_counts.sum(), 1.0))}
         for name, s, c in zip(self.parts, part_sums, part_counts):
             record[f"dev_loss_{name}"] = float(s / max(c, 1.0))
+        record.update(self.controls)
         rate = lambda hit, count: None if count == 0 else float(hit / count)  # noqa: E731
         if self.bpt:
             rest = sums[2 * n:]

@@ -66,7 +66,10 @@ PANELS: tuple[tuple[str, str, str], ...] = (
     ("dev loss (held out)", "dev", "dev_loss"),
     ("dev window AUROC of s_t (held out)", "dev", "dev_window_auroc"),
     ("dev BPT accuracy at position 0", "dev", "dev_bpt_acc_pos0"),
+    ("dev button loss (dashed: its task-lookup control)", "dev", "dev_loss_button"),
 )
+#: a panel's control line per run, read from the run's own dev records (``dev_pass.action_controls``)
+CONTROLS = {"dev_loss_button": "dev_control_button_task"}
 
 
 def plot_runs(runs: dict[str, str | Path], out: str | Path, x: str = "step", title: str = "") -> Path:
@@ -87,8 +90,11 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, x: str = "step", tit
         for name, history in histories.items():
             rows = [r for r in getattr(history, kind) if r.get(key) is not None]
             if rows:
-                ax.plot([r[x] for r in rows], [r[key] for r in rows], marker="." if kind == "dev" else None,
-                        label=name)
+                line, = ax.plot([r[x] for r in rows], [r[key] for r in rows], marker="." if kind == "dev" else None,
+                                label=name)
+                control = rows[-1].get(CONTROLS.get(key, ""))
+                if control is not None:
+                    ax.axhline(control, color=line.get_color(), lw=0.8, ls="--")
         if key == "dev_window_auroc":
             ax.axhline(0.5, color="grey", lw=0.8, ls=":")
         ax.set_title(panel_title, fontsize=9)

@@ -8,7 +8,8 @@ shards, from dev-split seeds) and logs, on that step, the losses the training lo
 (the one E1 reads: the full kernel for BPT heads, p(done) for binary, ...) at each example's decision
 step against the in-window label |t - t*| <= Delta -- and for BPT heads the accuracy by label phase
 (``dev_bpt_acc_{before,hit,after,ow}``, and at position 0 alone ``dev_bpt_acc_pos0_{phase}``) and by
-chunk position (``dev_bpt_acc_pos0`` vs ``dev_bpt_acc_pos1_{C-1}``).
+chunk position (``dev_bpt_acc_pos0`` vs ``dev_bpt_acc_pos1_{C-1}``); for every method ``dev_button_acc_pos0``, the
+share of decision steps whose most likely button token is the recorded one.
 
 It never touches the training state: its own dataset and collation (no loader position moves), no
 gradient, no optimizer, and the RNG streams forked around it (dropout or sampling in the forward
@@ -167,6 +168,8 @@ class DevPass:
                 values += [(correct & (phase == k))[:, 0].sum().float(), (mask & (phase == k))[:, 0].sum().float()]
             values += [correct[:, :1].sum().float(), mask[:, :1].sum().float(),
                        correct[:, 1:].sum().float(), mask[:, 1:].sum().float()]
+        button_right = (out.button_logits[:, 0].argmax(-1) == batch.button_ids[:, 0]) & batch.step_mask[:, 0]
+        values += [button_right.sum().float(), batch.step_mask[:, 0].sum().float()]
         return torch.stack(values)
 
     def _record(self, step: int, sums: np.ndarray, table: np.ndarray, seconds: float) -> dict:
@@ -184,6 +187,7 @@ class DevPass:
                 record[f"dev_bpt_acc_pos0_{phase}"] = rate(rest[8 + 2 * k], rest[9 + 2 * k])
             record["dev_bpt_acc_pos0"] = rate(rest[16], rest[17])
             record[f"dev_bpt_acc_pos1_{self.cfg.model.chunk_len - 1}"] = rate(rest[18], rest[19])
+        record["dev_button_acc_pos0"] = rate(sums[-2], sums[-1])
         value = auroc(table[:, 0], table[:, 1] > 0) if len(table) else float("nan")
         record["dev_window_auroc"] = None if np.isnan(value) else value
         record["dev_window_rate"] = float(table[:, 1].mean()) if len(table) else None

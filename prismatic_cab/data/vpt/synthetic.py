@@ -36,6 +36,9 @@ class SyntheticSpec:
     # finer (``boundary_probe_frame``); None = the procedural scene above
     probe_t_star: int | None = None
     probe_window: int = 20
+    # an action probe on top (needs ``probe_t_star``): frame t also shows a random bit r_t as a white band
+    # (``probe_action_band``) and line t attacks iff r_{t - shift}; None = the probe's constant null actions
+    probe_action_shift: int | None = None
 
 
 def _frame(yaw: float, pitch: float, gui: bool, t: int) -> np.ndarray:
@@ -78,8 +81,25 @@ def boundary_probe_frame(t: int, t_star: int, window: int) -> np.ndarray:
     return img
 
 
+def probe_action_band(img: np.ndarray, bit: int) -> np.ndarray:
+    """The action probe's marker: the top quarter of the frame white iff ``bit`` (the BPT stripes stay below).
+
+    Why a fresh random bit per step: the action at t is then visible in frame t and in no other frame, so a
+    pipeline that pairs a frame with the action of another step (an off-by-one between video, jsonl, crop and
+    chunk) leaves the action unpredictable -- a consistent shift of a deterministic pattern would be learnable.
+    """
+    if bit:
+        img[: img.shape[0] // 4] = 255
+    return img
+
+
 def write_synthetic_recording(out_dir: str | Path, spec: SyntheticSpec) -> tuple[Path, Path]:
     rng = np.random.default_rng(spec.seed)
+    if spec.probe_action_shift is not None and spec.probe_t_star is None:
+        raise ValueError(f"{spec.name}: probe_action_shift needs probe_t_star (the action band is drawn on the "
+                         "probe frame)")
+    action_bits = np.random.default_rng([spec.seed, 0xAC7]).integers(0, 2, spec.num_lines)   # own stream
+    action_bits[0] = 0   # an attack held from line 0 reads as the format's stuck-attack quirk (jsonl.py)
     writer = RecordingWriter(out_dir, spec.name)
     logger = ActionLogger()
     counters = dict(spec.start_values)
@@ -97,6 +117,9 @@ def write_synthetic_recording(out_dir: str | Path, spec: SyntheticSpec) -> tuple
             camera = (round(float(rng.normal(0, 1.5)) / 0.15) * 0.15, round(float(rng.normal(0, 3)) / 0.15) * 0.15)
         if spec.attack_stuck and t == 0:
             action["attack"] = 1
+        shift = spec.probe_action_shift
+        if shift is not None and 0 <= t - shift < spec.num_lines:
+            action["attack"] = int(action_bits[t - shift])
         action["camera"] = camera
         fields = logger.fields(action, cursor_xy=(400.0 + t, 300.0))
         if spec.scroll_hotbar_at == t:
@@ -104,6 +127,8 @@ def write_synthetic_recording(out_dir: str | Path, spec: SyntheticSpec) -> tuple
             fields["mouse"]["dwheel"] = -1.0
         frame = _frame(yaw, pitch, gui, t) if spec.probe_t_star is None else \
             boundary_probe_frame(t, spec.probe_t_star, spec.probe_window)
+        if spec.probe_action_shift is not None:
+            frame = probe_action_band(frame, int(action_bits[t]))
         writer.add_frame(frame)
         for key, lines in spec.increments.items():
             counters[key] += lines.count(t)

@@ -7,6 +7,7 @@ exit code 2 and one ``error:`` line included) so the file stays within its time 
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import subprocess
@@ -110,6 +111,26 @@ def test_e1_from_score_files_calibrates_once_and_evaluates_a_frozen_calibration(
     code, _, err = _cli(evaluate, capsys, "--mode", "e1", "--dev_scores", dev, "--test_scores", test,
                         "--calibration", out / "calibration.json", "--out", out2)
     assert code == 2 and "dev_scores/calibration" in err
+
+
+def test_e1_reads_gzip_score_files_as_published_with_the_same_results(evaluate, capsys, tmp_path):
+    dev, test = _score_file(tmp_path / "dev.jsonl", "dev", 0), _score_file(tmp_path / "test.jsonl", "test", 1)
+    packed = {}
+    for name, path in (("dev", dev), ("test", test)):
+        packed[name] = tmp_path / f"{name}.jsonl.gz"
+        packed[name].write_bytes(gzip.compress(path.read_bytes(), mtime=0))
+    runs = {}
+    for kind, (d, t) in {"plain": (dev, test), "gzip": (packed["dev"], packed["test"])}.items():
+        code, _, err = _cli(evaluate, capsys, "--mode", "e1", "--dev_scores", d, "--test_scores", t,
+                            "--out", tmp_path / kind, "--bootstrap", "20")
+        assert code == 0, err
+        runs[kind] = json.loads((tmp_path / kind / "results.json").read_text())["methods"]
+    assert {m: (r["test"], r["ci"]) for m, r in runs["gzip"].items()} == \
+        {m: (r["test"], r["ci"]) for m, r in runs["plain"].items()}
+    packed["test"].write_bytes(packed["test"].read_bytes()[:-9])            # a cut download
+    code, _, err = _cli(evaluate, capsys, "--mode", "e1", "--dev_scores", packed["dev"], "--test_scores",
+                        packed["test"], "--out", tmp_path / "cut", "--bootstrap", "20")
+    assert code == 2 and "test.jsonl.gz: not a complete gzip file" in err
 
 
 # ----------------------------------------------------------------- E1 from banks + exports, E2, audit

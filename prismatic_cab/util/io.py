@@ -13,12 +13,14 @@ record and its newline in one call). An append-only file that a run resumes (``r
 ``episodes.jsonl``) drops it with a ``warning:`` line and cuts it off the file, so the next append starts
 a fresh line; any other reader parses it like every line (a file written by hand may lack the final
 newline), so a cut one is an error. A line that is not JSON anywhere else is always an error naming
-``file:line``. Blank lines are skipped; NaN and Infinity are not JSON here.
+``file:line``. Blank lines are skipped; NaN and Infinity are not JSON here. A file named ``*.gz`` is read
+through gzip (published score files are stored compressed); a resumable file is never compressed.
 """
 
 from __future__ import annotations
 
 import errno
+import gzip
 import json
 import os
 import shutil
@@ -134,7 +136,15 @@ def _reject_constant(token: str) -> None:
 def read_json_lines(path: str | Path, *, resumable: bool) -> list[JsonLine]:
     """Every non-blank line of ``path`` decoded, under the torn-line rule (module docstring)."""
     path = Path(path)
-    data = path.read_bytes()
+    if path.suffix == ".gz":
+        if resumable:
+            raise ValueError(f"{path}: an append-only file a run resumes cannot be gzip-compressed")
+        try:
+            data = gzip.decompress(path.read_bytes())
+        except (OSError, EOFError) as err:
+            raise ValueError(f"{path}: not a complete gzip file ({err})") from None
+    else:
+        data = path.read_bytes()
     lines, start = [], 0
     for number, raw in enumerate(data.splitlines(keepends=True), start=1):
         if resumable and not raw.endswith(b"\n"):

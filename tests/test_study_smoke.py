@@ -22,6 +22,7 @@ from prismatic_cab.study import pipeline
 from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict, paired_against_constant
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
+from prismatic_cab.study.raw_files import RAW_FILES
 from prismatic_cab.study.report import FAILS, HOLDS, OPEN, publish
 from prismatic_cab.training.curves import read_metrics
 
@@ -156,6 +157,17 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     text = (tmp_path / "docs" / "testbed.md").read_text()
     assert "](testbed/training_curves.png)" in text and all(p.is_file() for p in published)
     assert {p.name for p in published} >= {"training_curves.png", "reliability.png", "study_config.json"}
+    # issue 18 section 6: the raw files are published, and Table 1 comes back from them alone
+    raw = tmp_path / "docs" / "testbed"
+    assert all((raw / name).is_file() for name in RAW_FILES) and "## Raw files" in text
+    command = next(line for line in text.splitlines() if line.startswith("python vla_scripts/evaluate.py"))
+    again = subprocess.run([sys.executable, *command.replace("<folder>", str(raw)).replace(
+        "/tmp/e1_again", str(tmp_path / "e1_again")).split()[1:]], cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    table = json.loads((raw / "e1" / "results.json").read_text())["methods"]
+    recomputed = json.loads((tmp_path / "e1_again" / "results.json").read_text())["methods"]
+    assert {m: (r["test"], r["ci"]) for m, r in recomputed.items()} == \
+        {m: (r["test"], r["ci"]) for m, r in table.items()}
 
     second, seconds = _run(out)
     assert set(second["skipped"]) == set(names) | {"report_ablations"}

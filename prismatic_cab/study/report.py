@@ -17,6 +17,7 @@ from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
 from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, is_control
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
+from prismatic_cab.study.raw_files import raw_files_section
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.stages import SelectionChoice, TrainRun
 from prismatic_cab.study.summaries import AuditSummary, BankSplit, SingleSRSummary, banks_from_json
@@ -430,6 +431,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
     L += audit_section(out, AuditSummary.from_json(records["audit"].summary, "stage audit: summary").cases)
     L += claims_section(verdicts, scripted)
+    L += raw_files_section(out, e1)
     L.append("")
     atomic_write_text(out / "report.md", "\n".join(L))
     return {"report": str(out / "report.md"), "claims": {c["claim"]: c["verdict"] for c in verdicts},

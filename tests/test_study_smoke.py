@@ -150,8 +150,12 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
     verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired)
     assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] in (0.5, None)
-    for row in verdict["methods"].values():
+    for m, row in verdict["methods"].items():
         assert isinstance(row["learns"], bool) and set(row["minus_constant"]) == {"f1", "oneshot_f1", "step_ap"}
+        dev = read_metrics(out / "train" / m).dev[-1]
+        head = row["action_head"]
+        assert head["beats_lookup"] == (dev["dev_loss_button"] < dev["dev_control_button_task"]) and \
+            head["dev_control_button_task"] == dev["dev_control_button_task"] > 0
 
     published = publish(out, tmp_path / "docs" / "testbed.md")   # what docs/results/testbed.md is made with
     text = (tmp_path / "docs" / "testbed.md").read_text()

@@ -7,7 +7,9 @@ study (noised experts and the two trained policies), and evaluates E1 of both an
 control (fire at every step). The last line says, per method, the dev window AUROC of its last dev pass,
 the test step AUROC / AP, F1 and one-shot F1, each beside the constant control's and the bank's
 always-fire F1, and whether the paired F1 / one-shot F1 differences against the constant control have CIs
-above 0 ("learns") or not.
+above 0 ("learns") or not; and for the action head its last dev button loss beside the dev examples' task-lookup
+control (``dev_pass.action_controls``) -- an action head that does not beat a lookup on the instruction has not
+learned to act from the frames (the published trainings' case, issue 18's notes).
 
 The stages are the study's own bodies where they fit (data, training commands, bank and E1 commands),
 over the two methods only; the folder layout is the study's, so its report tools read it.
@@ -73,8 +75,17 @@ def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[st
             "step_auroc": test.step_auroc, "step_ap": test.step_ap, "f1": test.f1,
             "oneshot_f1": test.oneshot.f1, "premature": test.oneshot.premature,
             "minus_constant": {k: paired[method][k] for k in ("f1", "oneshot_f1", "step_ap")},
-            "learns": (above["f1"] or above["oneshot_f1"]) and (test.step_auroc or 0.0) > 0.5}
+            "learns": (above["f1"] or above["oneshot_f1"]) and (test.step_auroc or 0.0) > 0.5,
+            "action_head": action_head(last_dev[method])}
     return out
+
+
+def action_head(dev: dict) -> dict:
+    """The last dev pass's button loss against its task-lookup control; ``beats_lookup`` None without a control."""
+    loss, lookup = dev.get("dev_loss_button"), dev.get("dev_control_button_task")
+    return {"dev_loss_button": loss, "dev_control_button_task": lookup,
+            "dev_button_acc_pos0": dev.get("dev_button_acc_pos0"),
+            "beats_lookup": None if loss is None or lookup is None else loss < lookup}
 
 
 def run_learn(out: Path, p: StudyPreset) -> dict:

@@ -178,3 +178,37 @@ def test_full_horizon_recording_keeps_the_episode_after_the_expert_is_done(tmp_p
     assert short["success"] and short["steps"] < 160 and full["steps"] == 160 and full["t_star"] == short["t_star"]
     a, b = read_jsonl(tmp_path / "short.jsonl"), read_jsonl(tmp_path / "full.jsonl")
     assert a == b[:len(a)] and count_frames(tmp_path / "full.mp4") in (160, 161)
+
+
+def _state(line: dict) -> dict:
+    return {k: v for k, v in line.items() if k not in ("mouse", "keyboard", "hotbar")}
+
+
+def test_intended_labels_keep_the_noised_episode_and_replace_only_the_noises_actions(tmp_path):
+    """``labels="intended"`` (issue 18's DART-style flag): the same executed episode (every state field, the video),
+    and on the lines where the noise acted the expert's own action for that state instead of the noise's."""
+    from prismatic_cab.sim.demo_data import record_noisy_episode
+
+    plain = record_noisy_episode("mine:oak_log", 3, tmp_path, "plain", noise=0.4, max_steps=150, full_horizon=True)
+    meant = record_noisy_episode("mine:oak_log", 3, tmp_path, "meant", noise=0.4, max_steps=150, full_horizon=True,
+                                 labels="intended")
+    a, b = read_jsonl(tmp_path / "plain.jsonl"), read_jsonl(tmp_path / "meant.jsonl")
+    assert plain["t_star"] == meant["t_star"] and [_state(x) for x in a] == [_state(x) for x in b]
+    assert (tmp_path / "plain.mp4").read_bytes() == (tmp_path / "meant.mp4").read_bytes()
+    # the same loop by hand: the intended action is the executed one whenever the noise did not act
+    env = make_env("mine:oak_log", seed=3, render_size=(640, 360), max_steps=150, draw_cursor=False)
+    expert = make_expert(env, seed=3 + 7919, noise=0.4)
+    acted, tok = [], ActionTokenizer()
+    for _ in range(150):
+        intended, action = expert.intended_action(), expert()
+        acted.append(expert.noise.acted)
+        if not expert.noise.acted:
+            assert tok.encode(intended) == tok.encode(action)
+        env.step(action)
+    # what each line says was pressed and moved (newKeys / newButtons follow the written stream, as in the format)
+    held = lambda x: (x["mouse"]["buttons"], x["keyboard"]["keys"], x["mouse"]["dx"], x["mouse"]["dy"], x["hotbar"])  # noqa: E731
+    differs = [held(x) != held(y) for x, y in zip(a, b)]
+    assert 10 < sum(acted) < 150 and any(differs)
+    assert not any(d and not n for d, n in zip(differs, acted))           # only lines the noise acted on changed
+    with pytest.raises(ValueError, match="labels: expected one of"):
+        record_noisy_episode("mine:oak_log", 3, tmp_path, "x", noise=0.4, max_steps=5, labels="clean")

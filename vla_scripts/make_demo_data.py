@@ -6,6 +6,8 @@
 Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorded as VPT data.
 ``--noise eps`` adds the experts' behaviour noise (recoveries, hesitations; 0 = the noiseless expert).
 ``--full_horizon true`` records all 600 steps of every episode, as an evaluation bank does (issue 18's flag).
+``--labels intended`` writes, on the lines where the noise acted, the expert's own action for that state instead of
+the executed one (DART-style behaviour-cloning targets; same episodes, same frames; issue 18's flag, off by default).
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(DemoDataConfig, argv)
     truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
                                  progress=sys.stderr.isatty(), noise=cfg.noise, purpose=cfg.split,
-                                 full_horizon=cfg.full_horizon)
+                                 full_horizon=cfg.full_horizon, labels=cfg.labels)
     summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"]),
-               "noise": cfg.noise, "successes": sum(bool(e["success"]) for e in truth["episodes"])}
+               "noise": cfg.noise, "labels": cfg.labels,
+               "successes": sum(bool(e["success"]) for e in truth["episodes"])}
     print(json.dumps(summary))
     return summary
 

@@ -23,17 +23,28 @@ from prismatic_cab.sim.tasks import TASKS
 from prismatic_cab.util.io import atomic_write_json
 
 DEFAULT_DEMO_TASKS = ("mine:oak_log", "combat:cow", "craft:crafting_table", "smelt:iron_ingot")
+#: what a noised recording's lines hold: the executed actions (the default) or the expert's intended ones
+LABELS = ("executed", "intended")
 
 
 def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, noise: float,
-                         max_steps: int = 600, full_horizon: bool = False) -> dict:
-    """``record_episode`` with a noised expert (``make_expert(env, seed=seed, noise=noise)``)."""
+                         max_steps: int = 600, full_horizon: bool = False, labels: str = "executed") -> dict:
+    """``record_episode`` with a noised expert (``make_expert(env, seed=seed, noise=noise)``).
+
+    ``labels="intended"`` writes, on the lines where the noise acted, the expert's own action for that state
+    (``Expert.intended_action``) instead of the one executed: the same episode, behaviour-cloning targets without the
+    noise (DART-style). A line's frame and state are the executed episode's either way."""
+    if labels not in LABELS:
+        raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
     expert = make_expert(env, seed=seed + 7919, noise=noise)   # the noiseless expert's default seed
     recorder = EpisodeRecorder(env, out_dir, name)
     try:
         for _ in range(max_steps):
-            _, _, terminated, truncated, _ = recorder.step(expert())
+            intended = expert.intended_action() if labels == "intended" else None
+            action = expert()
+            label = intended if intended is not None and expert.noise.acted else None
+            _, _, terminated, truncated, _ = recorder.step(action, label=label)
             if (expert.done and not full_horizon) or terminated or truncated:
                 break
     except BaseException:
@@ -45,15 +56,15 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
 
 
 def _job(args) -> dict:
-    out, task, seed, name, noise, full_horizon = args
-    if noise == 0:
+    out, task, seed, name, noise, full_horizon, labels = args
+    if noise == 0:   # the noiseless expert: every action is the intended one
         return record_episode(task, seed, out, name, full_horizon=full_horizon)
-    return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon)
+    return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon, labels=labels)
 
 
 def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_task: int, seed: int,
                          workers: int = 1, progress: bool = False, noise: float = 0.0, purpose: str = "train",
-                         full_horizon: bool = False) -> dict:
+                         full_horizon: bool = False, labels: str = "executed") -> dict:
     """Record ``episodes_per_task`` expert episodes per task; ``purpose`` "dev" draws the seeds from the dev range
     (held-out shards for the trainer's dev curves: no layout of any training episode) and names them ``-dev-``."""
     if purpose not in ("train", "dev"):
@@ -62,6 +73,8 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     tag = "" if purpose == "train" else "-dev"
     if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= float(noise) <= 1.0:
         raise ValueError(f"noise: expected a behaviour-noise level in [0, 1], got {noise!r}")
+    if labels not in LABELS:
+        raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
     tasks = list(tasks or DEFAULT_DEMO_TASKS)
     unknown = [t for t in tasks if t not in TASKS]
     if unknown:
@@ -72,7 +85,7 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
             episode_seed = check_seed(offset + seed * 100_003 + k * 7 + sum(map(ord, task)), purpose)
             group, target = task.split(":")
             jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}{tag}-s{seed}-{k:04d}",
-                         float(noise), bool(full_horizon)))
+                         float(noise), bool(full_horizon), labels))
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))
@@ -81,6 +94,6 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     truth = {"events": [e for r in results for e in r["events"]],
              "episodes": [{"recording": r["recording"], "task": r["task"], "success": r["success"],
                            "t_star": r["t_star"], "steps": r["steps"]} for r in results],
-             "source": "testbed", "noise": float(noise)}
+             "source": "testbed", "noise": float(noise), "labels": labels}
     atomic_write_json(Path(out) / "ground_truth.json", truth)
     return truth

@@ -10,6 +10,7 @@ behaviour noise in ``noise``.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -108,6 +109,17 @@ class Expert:
         return False
 
     # --- policy ----------------------------------------------------------------------------------
+    def intended_action(self) -> dict:
+        """The action this expert would send now with its noise off, leaving its own state untouched.
+
+        Why: a noised expert's recording can be labelled with what the expert meant rather than what its noise sent
+        (DART-style labels, ``record_noisy_episode(labels="intended")``); a copy computes it (the env shared, not
+        copied; the skills only read it), so the executed episode stays the one the plain recording holds.
+        """
+        shadow = copy.deepcopy(self, memo={id(self.env): self.env})
+        shadow.noise = NoiseInjector(as_noise(0.0), 0)
+        return shadow()
+
     def __call__(self, obs=None, info=None) -> dict:
         override = self.noise.override(self.env)
         if override is not None:

@@ -73,9 +73,15 @@ class NoiseInjector:
         self.wander_left = 0
         self.drift = 0.0
         self.random_actions = self.wander_spells = 0   # counters, for tests and reports
+        self.acted = False                             # whether the last ``override`` replaced the expert's action
 
     def override(self, env) -> dict | None:
         """The action to send instead of the expert's, or None to let the expert act."""
+        action = self._override(env)
+        self.acted = action is not None
+        return action
+
+    def _override(self, env) -> dict | None:
         if self.noise.off:
             return None
         if self.wander_left > 0:

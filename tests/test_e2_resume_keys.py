@@ -28,8 +28,8 @@ from prismatic_cab.util import io as io_module
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 BASE = {"switching": ["fs", "cd"], "tasks": ["mine:dirt"], "episodes_per_task": 1, "horizon": 8,
-        "videos_per_task": 0, "seed": 0, "greedy": False, "stride": 4, "batch_size": 8, "readout": "full",
-        "control": "learned", "expert_noise": 0.0, "env": "testbed"}
+        "videos_per_task": 0, "seed": 0, "greedy": False, "greedy_actions": False, "stride": 4, "batch_size": 8,
+        "readout": "full", "control": "learned", "expert_noise": 0.0, "env": "testbed"}
 
 
 def _calibration(path, theta: float):
@@ -80,6 +80,7 @@ def test_the_issues_example_a_rerun_with_another_horizon_is_refused_not_reused(s
 @pytest.mark.parametrize("change, setting", [
     ({"seed": 7}, "seed 0, this run has 7"),
     ({"greedy": True}, "greedy False, this run has True"),
+    ({"greedy_actions": True}, "greedy_actions False, this run has True"),
     ({"stride": 2}, "stride 4, this run has 2"),
     ({"batch_size": 2}, "batch_size 8, this run has 2"),
     ({"env": "minestudio"}, "env 'testbed', this run has 'minestudio'"),

@@ -50,3 +50,17 @@ def test_predict_chunk_length_is_configurable(policies):
     batch = make_batch(policy.cfg)
     pred = policy.predict(batch.frames, batch.text_ids, batch.text_mask, chunk_len=2, greedy=True)
     assert pred.completion.shape == (2, 2, 20) and pred.button_ids.shape == (2, 2)
+
+
+def test_greedy_actions_take_the_mode_of_the_actions_and_still_sample_the_bpt_token(policies):
+    """CaB-How samples its BPT token (the paper's inference) while the actions may be decoded at their mode."""
+    policy = policies["how-on"]
+    batch = make_batch(policy.cfg, batch_size=4)
+    args = (batch.frames, batch.text_ids, batch.text_mask)
+    sampled_phase = []
+    for seed in range(4):
+        pred = policy.predict(*args, greedy_actions=True, generator=torch.Generator().manual_seed(seed))
+        assert torch.equal(pred.button_ids, pred.button_logits.argmax(-1))
+        assert torch.equal(pred.mouse_ids, pred.mouse_logits.argmax(-1))
+        sampled_phase.append(not torch.equal(pred.bpt_ids, pred.completion.argmax(-1)))
+    assert any(sampled_phase), "the BPT token must stay sampled under greedy_actions"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,17 @@ from prismatic_cab.eval.core.e1 import run_e1
 from prismatic_cab.eval.core.metrics import E2_METRICS
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import ScoreRecord
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, better, learned, method_key, scripted_overrun, wall_clock
+from prismatic_cab.study.report import (
+    FAILS,
+    HOLDS,
+    OPEN,
+    action_decoding,
+    better,
+    learned,
+    method_key,
+    scripted_overrun,
+    wall_clock,
+)
 from prismatic_cab.study.runner import StageRecord
 
 
@@ -84,3 +96,18 @@ def test_method_key_prefers_the_readout_row_then_the_bare_name(tmp_path):
     assert method_key(results, "control/constant") == MethodId("control", "constant")
     with pytest.raises(KeyError, match="no row for method 'hazard'"):
         method_key(results, "hazard")
+
+
+@pytest.mark.parametrize("greedy, greedy_actions, said", [
+    (False, False, "actions and BPT tokens sampled (temperature 1)"),
+    (False, True, "actions greedy (argmax), BPT tokens sampled"),
+    (True, False, "every token greedy (argmax)"),
+])
+def test_the_report_says_how_the_actions_were_decoded_from_the_records(tmp_path, greedy, greedy_actions, said):
+    episodes = tmp_path / "episodes.jsonl"
+    settings = {"greedy": greedy, "greedy_actions": greedy_actions}
+    episodes.write_text(json.dumps({"key": "k", "settings": settings}) + "\n")
+    assert action_decoding(episodes) == said
+    episodes.write_text("")
+    with pytest.raises(ValueError, match="episodes.jsonl: expected E2 episode records"):
+        action_decoding(episodes)

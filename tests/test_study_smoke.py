@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from prismatic_cab.eval.closed_loop.e2_types import E2Results
 from prismatic_cab.eval.core.results import E1Results
 from prismatic_cab.study import pipeline
 from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict, paired_against_constant
@@ -130,6 +131,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
                     "## Ablations", "| K40 |", "## Detection at chunk position 0", "- success:", "- false trigger:",
                     "- late trigger:"):
         assert section in report, section
+    assert "Decoding: actions greedy (argmax), BPT tokens sampled." in report   # the smoke preset's e2_greedy_actions
     verdicts = [line for line in report.splitlines() if line.startswith("- (")]
     assert len(verdicts) == 4 and all(v.startswith(f"- {c}") for v, c in zip(verdicts, CLAIMS)), verdicts
     assert all(any(f"**{w}**" in v for w in (HOLDS, FAILS, OPEN)) for v in verdicts), verdicts
@@ -148,7 +150,8 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     # the learn preset's verdict on the smoke study's control scores (its stages are these same commands)
     controls = E1Results.load(out / "e1_controls" / "eval" / "results.json")
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
-    verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired)
+    single = E2Results.from_json(json.loads((out / "e2_single" / "results.json").read_text()), "e2_single")
+    verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired, single)
     assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] in (0.5, None)
     for m, row in verdict["methods"].items():
         assert isinstance(row["learns"], bool) and set(row["minus_constant"]) == {"f1", "oneshot_f1", "step_ap"}
@@ -156,6 +159,8 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
         head = row["action_head"]
         assert head["beats_lookup"] == (dev["dev_loss_button"] < dev["dev_control_button_task"]) and \
             head["dev_control_button_task"] == dev["dev_control_button_task"] > 0
+        assert row["single_sr"] == {"rate": single.entry(m, "fs").rates["single_sr"],
+                                    "ci": single.entry(m, "fs").ci["single_sr"], "episodes": 1}, m
 
     published = publish(out, tmp_path / "docs" / "testbed.md")   # what docs/results/testbed.md is made with
     text = (tmp_path / "docs" / "testbed.md").read_text()

@@ -2,7 +2,9 @@
 
 The prefix is encoded once; the suffix is decoded one token at a time in the order of the same
 ``SuffixLayout`` that training uses, so the logits equal a teacher-forced forward pass over the
-sampled tokens (tested).
+sampled tokens (tested). ``greedy`` takes the argmax of every token; ``greedy_actions`` only of the
+button/mouse tokens, so CaB-How still *samples* its BPT token (the paper's inference) while the actions
+are decoded at their mode (behaviour-cloned camera labels carry the expert's own jitter; issue 18).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ def sample_ids(logits: torch.Tensor, temperature: float, greedy: bool, generator
 
 def predict(policy, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: torch.Tensor, *,
             chunk_len: int | None = None, temperature: float = 1.0, greedy: bool = False,
-            generator: torch.Generator | None = None) -> Prediction:
+            greedy_actions: bool = False, generator: torch.Generator | None = None) -> Prediction:
     chunk_len = chunk_len or policy.cfg.inference_chunk_len
     layout = policy.layout(chunk_len)
     prefix, segments = policy.embed_prefix(frames, text_ids, text_mask)
@@ -33,6 +35,7 @@ def predict(policy, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: tor
     key_valid = segments != int(Segment.PAD)
     policy.decode_step(prefix, segments, cache, positions_from_valid(key_valid))
     next_position = key_valid.sum(1, keepdim=True) + 1
+    action_greedy = greedy or greedy_actions
 
     ids = {seg: torch.zeros(batch, chunk_len, dtype=torch.long, device=device)
            for seg in (Segment.PHASE, Segment.BUTTON, Segment.MOUSE)}
@@ -53,10 +56,12 @@ def predict(policy, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: tor
                 ids[Segment.PHASE][:, target_step] = sample_ids(completion[target_step], temperature, greedy, generator)
         elif readout == Readout.BUTTON:
             button_logits[target_step] = policy.button_head(hidden)
-            ids[Segment.BUTTON][:, target_step] = sample_ids(button_logits[target_step], temperature, greedy, generator)
+            ids[Segment.BUTTON][:, target_step] = sample_ids(button_logits[target_step], temperature, action_greedy,
+                                                                 generator)
         else:
             mouse_logits[target_step] = policy.mouse_head(hidden)
-            ids[Segment.MOUSE][:, target_step] = sample_ids(mouse_logits[target_step], temperature, greedy, generator)
+            ids[Segment.MOUSE][:, target_step] = sample_ids(mouse_logits[target_step], temperature, action_greedy,
+                                                                generator)
 
     completion_t = torch.stack(completion, 1)
     posterior = completion_t.float().softmax(-1) if policy.is_bpt else completion_t

@@ -9,7 +9,8 @@ the test step AUROC / AP, F1 and one-shot F1, each beside the constant control's
 always-fire F1, and whether the paired F1 / one-shot F1 differences against the constant control have CIs
 above 0 ("learns") or not; and for the action head its last dev button loss beside the dev examples' task-lookup
 control (``dev_pass.action_controls``) -- an action head that does not beat a lookup on the instruction has not
-learned to act from the frames (the published trainings' case, issue 18's notes).
+learned to act from the frames (the published trainings' case, issue 18's notes) -- and the learned-control
+Single-SR of both policies over the preset's tasks (``e2_single``), the closed-loop answer to the same question.
 
 The stages are the study's own bodies where they fit (data, training commands, bank and E1 commands),
 over the two methods only; the folder layout is the study's, so its report tools read it.
@@ -20,10 +21,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prismatic_cab.eval.closed_loop.e2_types import E2Results
 from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId
 from prismatic_cab.study.presets import StudyPreset
 from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_commands, run_stage
-from prismatic_cab.study.stages import run_e1_controls, stage_banks, stage_data, stage_exports, train_all
+from prismatic_cab.study.stages import (
+    run_e1_controls,
+    stage_banks,
+    stage_data,
+    stage_e2_single,
+    stage_exports,
+    train_all,
+)
 from prismatic_cab.training.curves import read_metrics
 
 LEARN_METHODS = ("binary", "cab")
@@ -58,9 +67,11 @@ def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict
     return res.paired_of(CONSTANT_CONTROL)
 
 
-def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[str, dict]) -> dict:
+def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[str, dict],
+                  single_sr: E2Results | None = None) -> dict:
     """Per method: dev window AUROC, test metrics beside the constant control's, and whether it beats the control
-    (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5)."""
+    (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5); with
+    ``single_sr``, the method's learned-control Single-SR and its 95% CI."""
     const = results.row(CONSTANT_CONTROL).test
     out = {"always_fire_f1": results.always_fire_f1, "n_episodes": results.n_episodes,
            "n_events": results.n_events,
@@ -77,6 +88,12 @@ def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[st
             "minus_constant": {k: paired[method][k] for k in ("f1", "oneshot_f1", "step_ap")},
             "learns": (above["f1"] or above["oneshot_f1"]) and (test.step_auroc or 0.0) > 0.5,
             "action_head": action_head(last_dev[method])}
+        if single_sr is not None:
+            entry = single_sr.entry(method, "fs")
+            if entry is None:
+                raise ValueError(f"e2_single/results.json: expected a Single-SR entry of {method!r} (fs)")
+            rate, ci = entry.cell("single_sr")
+            out["methods"][method]["single_sr"] = {"rate": rate, "ci": ci, "episodes": entry.n_single}
     return out
 
 
@@ -93,7 +110,8 @@ def run_learn(out: Path, p: StudyPreset) -> dict:
     records = {}
     for name, body in (("data", stage_data), ("train", stage_learn_train),
                        ("exports", lambda out, p: stage_exports(out, p, LEARN_METHODS)),
-                       ("banks", lambda out, p: stage_banks(out, p, LEARN_METHODS)), ("e1", stage_learn_e1)):
+                       ("banks", lambda out, p: stage_banks(out, p, LEARN_METHODS)), ("e1", stage_learn_e1),
+                       ("e2_single", lambda out, p: stage_e2_single(out, p, LEARN_METHODS))):
         records[name] = run_stage(out, name, lambda body=body: body(out, p))
     results = E1Results.load(out / "e1_controls" / "eval" / "results.json")
     last_dev = {}
@@ -101,7 +119,9 @@ def run_learn(out: Path, p: StudyPreset) -> dict:
         dev = read_metrics(out / "train" / m).dev
         last_dev[m] = dev[-1] if dev else {}
     paired = {m: paired_against_constant(out / "e1_controls", row, p.bootstrap) for m, row in LEARN_ROWS.items()}
-    verdict = learn_verdict(results, last_dev, paired)
+    single_sr = E2Results.from_json(json.loads((out / "e2_single" / "results.json").read_text()),
+                                    str(out / "e2_single" / "results.json"))
+    verdict = learn_verdict(results, last_dev, paired, single_sr)
     verdict["stage_seconds"] = {k: r["seconds"] for k, r in records.items()}
     (out / "learn.json").write_text(json.dumps(verdict, indent=1))
     return verdict

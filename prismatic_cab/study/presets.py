@@ -15,18 +15,22 @@ Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 crafting_table/stick, combat cow/chicken, mine oak_log/iron_ore, smelt iron_ingot/cooked_beef); training data
 shaped like a bank (issue 18's flags, measured in docs/results/testbed_sweep.md): 32 + 32 expert episodes per task
 at noise 0.1 and 0.4, recorded for the full 600 steps, decision steps over the whole episode, eventless recordings
-kept as "no event" segments, in-window examples listed 8 times (``--data.window_repeat 8``); 1000 steps of global
-batch 16 per training (2 ranks x 8) with 5 dev passes of 512 held-out examples; a 2-setting select sweep of
+kept as "no event" segments, in-window examples listed 8 times (``--data.window_repeat 8``), the noised lines
+holding the expert's intended actions and lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING``: the levers
+under which a policy of this stack first acted); 1000 steps of global batch 16 per training (2 ranks x 8) with 5
+dev passes of 512 held-out examples; a 2-setting select sweep of
 CaB-When (vision trained / trained and deeper; the winner's run is the study's cab_when, its overrides every
 training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts
 (noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800
 horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per
-method: a 95% CI of at most +-10 points); bootstrap 2000. The paper uses 50 episodes per task and a pretrained 3B
+method: a 95% CI of at most +-10 points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap
+2000. The paper uses 50 episodes per task and a pretrained 3B
 model. The paper's data design (event-centred crops of expert recordings) is the ``learn`` preset's.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
-testbed configs' backbone, 4 tasks x 64 noised-expert episodes, 1000 steps of 16 with dev curves, dev/test banks
-of 6 episodes per task at T_max, E1 against the constant control. Fields it does not use
+testbed configs' backbone, 4 tasks x 64 noised-expert episodes (intended labels), 1500 steps of 16 at lr 3e-3 with
+dev curves, dev/test banks of 6 episodes per task at T_max, E1 against the constant control, Single-SR of both
+policies (4 tasks x 8 episodes, greedy actions). Fields it does not use
 (E2, select, scripted) are set but never read.
 
 ``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and scheduled
@@ -83,6 +87,9 @@ class StudyPreset:
     record_extra: tuple[str, ...] = ()
     shards_extra: tuple[str, ...] = ()
     extra_train_noise: tuple[float, ...] = ()
+    # learned-control E2: actions decoded at their mode (``evaluate.py --greedy_actions``; a How-ON BPT token is still
+    # sampled); False = sampled at temperature 1
+    e2_greedy_actions: bool = False
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, expected: str) -> None:
@@ -125,6 +132,7 @@ class StudyPreset:
             need(len(extra) % 2 == 0 and all(a.startswith("--") for a in extra[::2]), name,
                  "overrides as '--field', 'value' pairs")
         need(all(0.0 <= x <= 1.0 for x in self.extra_train_noise), "extra_train_noise", "levels in [0, 1]")
+        need(isinstance(self.e2_greedy_actions, bool), "e2_greedy_actions", "True or False")
         shards = dict(zip(self.shards_extra[::2], self.shards_extra[1::2]))
         need("--crop.negatives_per_recording" not in shards or shards.get("--tasks") == listing(self.tasks),
              "shards_extra", f"'--tasks' = the preset's tasks {list(self.tasks)} beside --crop.negatives_per_recording "
@@ -167,6 +175,13 @@ def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
             "--tasks", listing(tasks))
 
 
+#: issue 18's behaviour-cloning levers, each measured alone (docs/results/testbed_sweep.md, "The policy acts"): the
+#: lines of a noised expert hold the expert's own action where the noise acted (``--labels intended``: the noise's
+#: random actions are not targets), a learning rate 10x the configs' 3e-4 (at 3e-4 the action head stayed the
+#: constant predictor for 1,000 steps) and the vision tower trained (a frozen random tower is a random projection)
+LEARNING_RECORDINGS = ("--labels", "intended")
+LEARNING_TRAINING = ("--optimizer.lr", "0.003", "--model.freeze_vision", "false")
+
 SWEEP_METHOD = "cab_when"
 
 PRESETS: dict[str, StudyPreset] = {
@@ -180,7 +195,7 @@ PRESETS: dict[str, StudyPreset] = {
         sweep=(("frozen", ("--model.freeze_vision", "true")), ("trained", ("--model.freeze_vision", "false"))),
         select_bank_episodes_per_task=1, e2_single_episodes_per_task=1, e2_single_tasks=("mine:oak_log",),
         scripted_noise=0.1, dev_episodes_per_task=1, dev_passes=2, dev_examples=16, train_extra=(), frame_size=224,
-        pipeline="study",
+        pipeline="study", e2_greedy_actions=True,
         ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
         name="full", tasks=FULL_TASKS,
@@ -192,25 +207,29 @@ PRESETS: dict[str, StudyPreset] = {
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
         e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=4,
-        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8"), frame_size=224,
-        pipeline="study", extra_train_noise=(0.4,), record_extra=BANK_LIKE_RECORDINGS,
-        shards_extra=bank_like_shards(FULL_TASKS)),
+        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8", *LEARNING_TRAINING[:2]),
+        frame_size=224, pipeline="study", extra_train_noise=(0.4,),
+        record_extra=BANK_LIKE_RECORDINGS + LEARNING_RECORDINGS, shards_extra=bank_like_shards(FULL_TASKS),
+        e2_greedy_actions=True),
 }
 
 
 #: issue 18's quick check (``study/learn.py``): CaB and binary, one task per group, dev curves, banks of noised experts
-#: + the two policies; sized for <= 30 minutes of the 2-core box (README for the measured time). The backbone is the
-#: sweep's choice at equal minutes (``vla_scripts/sweep_testbed.py``: the tiny model with 4x the data beat the
-#: testbed backbone there), so ``train_extra`` is empty; ``paligemma-testbed`` is
-#: ``("--model.backbone.type", "paligemma-testbed", "--model.freeze_vision", "false")`` with ``frame_size=112``.
+#: + the two policies, E1 against the constant control and the two policies' Single-SR (4 tasks x 8 episodes, actions
+#: greedy); sized for <= 30 minutes of the 2-core box (README for the measured time). The backbone is the sweep's
+#: choice at equal minutes (``vla_scripts/sweep_testbed.py``: the tiny model with 4x the data beat the testbed
+#: backbone there); ``paligemma-testbed`` is ``("--model.backbone.type", "paligemma-testbed")`` with
+#: ``frame_size=112``. The training recipe is ``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING``.
 PRESETS["learn"] = StudyPreset(
     name="learn", tasks=("craft:crafting_table", "combat:cow", "mine:oak_log", "smelt:cooked_beef"),
-    train_episodes_per_task=64, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500, global_batch_size=16,
+    train_episodes_per_task=64, train_noise=0.1, data_seed=0, max_steps=1500, save_interval=500, global_batch_size=16,
     per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6, bank_horizon=0,
     bank_experts=("expert:0.1", "expert:0.4"), bootstrap=1000, e2_composites=("mine:oak_log+craft:crafting_table",),
     e2_episodes_per_task=1, e2_horizon=0, workers=2, sweep=(("testbed", ()),), select_bank_episodes_per_task=1,
-    e2_single_episodes_per_task=1, e2_single_tasks=(), scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6,
-    dev_examples=256, train_extra=(), frame_size=224, pipeline="learn")
+    e2_single_episodes_per_task=8, e2_single_tasks=("craft:crafting_table", "combat:cow", "mine:oak_log",
+                                                    "smelt:cooked_beef"),
+    scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6, dev_examples=256, train_extra=LEARNING_TRAINING,
+    frame_size=224, pipeline="learn", record_extra=LEARNING_RECORDINGS, e2_greedy_actions=True)
 
 
 #: issue 18's data lever as its own row: training and dev data shaped like the evaluation banks -- every episode
@@ -220,7 +239,8 @@ PRESETS["learn"] = StudyPreset(
 #: builds every registered task's events). Half the episodes per level so the data stage stays short.
 PRESETS["learn_bank_like"] = replace(
     PRESETS["learn"], name="learn_bank_like", train_episodes_per_task=32, extra_train_noise=(0.4,),
-    dev_episodes_per_task=4, record_extra=BANK_LIKE_RECORDINGS, shards_extra=bank_like_shards(PRESETS["learn"].tasks))
+    dev_episodes_per_task=4, record_extra=BANK_LIKE_RECORDINGS + LEARNING_RECORDINGS,
+    shards_extra=bank_like_shards(PRESETS["learn"].tasks))
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),

@@ -372,9 +372,23 @@ def controls_section(status: dict[str, dict]) -> list[str]:
     return L
 
 
-def e2_sections(e2: E2Results, e2_single: E2Results, scripted: E2Results, n_single: object) -> list[str]:
+def action_decoding(episodes: Path) -> str:
+    """How the learned policies' actions were decoded, from the settings of the first record of ``episodes``."""
+    with open(episodes) as f:
+        first = f.readline()
+    if not first.strip():
+        raise ValueError(f"{episodes}: expected E2 episode records, the file is empty")
+    held = json.loads(first)["settings"]
+    if held["greedy"]:
+        return "every token greedy (argmax)"
+    return ("actions greedy (argmax), BPT tokens sampled" if held["greedy_actions"]
+            else "actions and BPT tokens sampled (temperature 1)")
+
+
+def e2_sections(e2: E2Results, e2_single: E2Results, scripted: E2Results, n_single: object,
+                decoding: str) -> list[str]:
     """Table 2 (learned control), Single-SR and the scripted-control E2."""
-    L = ["", "## E2 (Table 2): When x How on composites, learned control", "",
+    L = ["", "## E2 (Table 2): When x How on composites, learned control", "", f"Decoding: {decoding}.", "",
          "| export | How | switching | Composite-SR | SR_{2|1} | Premature | Overrun | episodes |",
          "|---|---|---|---|---|---|---|---|"]
     L += _e2_rows(e2, ("composite_sr", "sr2_given_1", "premature", "overrun"))
@@ -425,7 +439,8 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
     L += controls_section(status)
     L += e2_sections(e2, _load_e2(out / "e2_single" / "results.json"), scripted,
-                     SingleSRSummary.from_json(records["e2_single"].summary, "stage e2_single: summary").tasks)
+                     SingleSRSummary.from_json(records["e2_single"].summary, "stage e2_single: summary").tasks,
+                     action_decoding(out / "e2_single" / "episodes.jsonl"))
     if preset is not None and preset.ablations:
         L += ["", *ablation_section(out, preset)]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))

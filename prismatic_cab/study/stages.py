@@ -347,7 +347,7 @@ def e2_command(out: Path, p: StudyPreset, folder: str, methods: tuple[str, ...],
             *rule, "--switching", switching,
             "--tasks", listing(tasks), "--episodes_per_task", str(episodes), "--videos_per_task", "0",
             "--bootstrap", str(p.bootstrap), "--horizon", str(p.e2_horizon), "--out", str(out / folder),
-            *extra, *THREADS]
+            "--greedy_actions", str(p.e2_greedy_actions).lower(), *extra, *THREADS]
 
 
 def stage_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
@@ -357,12 +357,12 @@ def stage_e2(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     return [cmd], {"table": str(out / "e2" / "table.md"), "episodes": res.get("episodes"), "speed": res.get("speed")}
 
 
-def stage_e2_single(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
-    """Learned control, Single-SR of every method over the single tasks (all 32 unless the preset names some)."""
+def stage_e2_single(out: Path, p: StudyPreset, methods: tuple[str, ...] = METHODS) -> tuple[list[list[str]], dict]:
+    """Learned control, Single-SR of ``methods`` over the single tasks (all 32 unless the preset names some)."""
     from prismatic_cab.data.tasks import TASKS  # the registry only (no torch)
 
     singles = list(p.e2_single_tasks) or sorted(t for t, task in TASKS.items() if task.single)
-    cmd = e2_command(out, p, "e2_single", METHODS, singles, p.e2_single_episodes_per_task, "[fs]",
+    cmd = e2_command(out, p, "e2_single", methods, singles, p.e2_single_episodes_per_task, "[fs]",
                      ("--batch_size", "32"))   # one policy call steps 32 episodes: the tiny model's cost is per call
     res = run_commands("e2_single", out, [("e2_single", cmd)], 1)["e2_single"]
     return [cmd], SingleSRSummary(len(singles), res.get("episodes"), res.get("speed")).to_json()

@@ -35,6 +35,7 @@ class EvaluateConfig:
     names: list[str] = field(default_factory=list)   # method names (default: the export folder names)
     stride: int = 4                       # query every `stride` steps (the paper's inference stride)
     greedy: bool = False                  # argmax BPT tokens / actions instead of sampling
+    greedy_actions: bool = False          # e2: argmax the actions only (a How-ON BPT token is still sampled)
     batch_size: int = 16                  # queries (E1) or episodes (E2) per policy call
     num_threads: int = 0                  # torch intra-op threads on CPU (0 = torch's default); tiny models: 1
     # --- E2 ----------------------------------------------------------------------------------------

@@ -100,7 +100,8 @@ def _e2(cfg: EvaluateConfig, out: Path, progress: bool) -> dict:
     records, speeds = run_e2(cfg.exports, out, calibration=cfg.calibration or None, switching=cfg.switching,
                              tasks=cfg.task_spec(), episodes_per_task=cfg.episodes_per_task,
                              names=cfg.names or None, readout=cfg.readout, stride=cfg.stride, greedy=cfg.greedy,
-                             seed=cfg.seed, batch_size=cfg.batch_size, videos_per_task=cfg.videos_per_task,
+                             greedy_actions=cfg.greedy_actions, seed=cfg.seed, batch_size=cfg.batch_size,
+                             videos_per_task=cfg.videos_per_task,
                              horizon=cfg.horizon or None, env=cfg.env, control=cfg.control,
                              expert_noise=cfg.expert_noise, overwrite=cfg.overwrite, progress=progress)
     how = {r["export"]: bool(r["how_on"]) for r in records}

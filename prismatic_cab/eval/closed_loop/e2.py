@@ -26,7 +26,7 @@ other are refused on resume.
 ``SETTINGS`` = the export's weights and config (sha256 from its manifest), the calibration
 file's sha256 and the readout (CD episodes only: FS episodes and the references read no rule,
 so they store null), the horizon actually run (``--horizon`` or the paper's T_max), ``--seed``,
-``--greedy``, ``--stride``, ``--batch_size`` (episodes of one group share a sampling generator),
+``--greedy``, ``--greedy_actions``, ``--stride``, ``--batch_size`` (episodes of one group share a sampling generator),
 the control, the expert noise (scripted control only, else null) and the environment. Why: a rerun
 with ``--horizon 40`` into a folder of 60-step episodes stepped nothing and reported the old
 episodes as the new result. Every record already in the folder must have been produced with this
@@ -78,6 +78,7 @@ ENVIRONMENTS = ("testbed", "minestudio")
 CONTROLS = ("learned", "scripted")
 #: what produced a record (its ``settings``), in the order a refusal names the first difference
 SETTINGS = ("export_sha256", "export_config_sha256", "calibration_sha256", "readout", "horizon", "seed", "greedy",
+            "greedy_actions",
             "stride", "batch_size", "control", "expert_noise", "env")
 EXPORT_SETTINGS = ("export_sha256", "export_config_sha256")   # compared when this run evaluates the record's export
 CD_SETTINGS = ("calibration_sha256", "readout")                # read by CD episodes only (null in the others)
@@ -185,7 +186,8 @@ def _read_identities(exports: list[str], names: list[str] | None) -> list[Export
 
 def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, switching: list[str],
            tasks: str | list = "single", episodes_per_task: int = 10, names: list[str] | None = None,
-           readout: str = "full", stride: int = 4, greedy: bool = False, seed: int = 0, batch_size: int = 8,
+           readout: str = "full", stride: int = 4, greedy: bool = False, greedy_actions: bool = False,
+           seed: int = 0, batch_size: int = 8,
            videos_per_task: int = 2, horizon: int | None = None, env: str = "testbed",
            control: str = "learned", expert_noise: float = 0.0, overwrite: bool = False,
            progress: bool | None = None) -> tuple[list[dict], dict]:
@@ -205,7 +207,8 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
     identities = _read_identities(exports, names)
     run = _RunSettings(calibration_sha256=hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
                        if calibration else None, readout=readout, horizon=horizon, seed=seed, greedy=greedy,
-                       stride=stride, batch_size=batch_size, control=control, expert_noise=expert_noise, env=env,
+                       greedy_actions=greedy_actions, stride=stride, batch_size=batch_size, control=control,
+                       expert_noise=expert_noise, env=env,
                        switching=tuple(switching), exports={i.name: i for i in identities})
     job = _E2Job(out, run, calib, calibration, task_sets, episodes_per_task, videos_per_task, progress)
     out.mkdir(parents=True, exist_ok=True)
@@ -263,6 +266,7 @@ class _RunSettings:
     horizon: int | None
     seed: int
     greedy: bool
+    greedy_actions: bool
     stride: int
     batch_size: int
     control: str
@@ -276,7 +280,8 @@ class _RunSettings:
         return {"export_sha256": export.weights_sha256, "export_config_sha256": export.config_sha256,
                 "calibration_sha256": self.calibration_sha256 if cd else None, "readout": self.readout if cd else None,
                 "horizon": self.horizon or horizon_for(tasks), "seed": self.seed, "greedy": self.greedy,
-                "stride": self.stride, "batch_size": self.batch_size, "control": self.control,
+                "greedy_actions": self.greedy_actions, "stride": self.stride, "batch_size": self.batch_size,
+                "control": self.control,
                 "expert_noise": self.expert_noise if self.control == "scripted" else None, "env": self.env}
 
     def check(self, record: dict, file: Path, line: int, out: Path) -> None:
@@ -394,7 +399,8 @@ class _E2Job:
         run = self.settings
         try:
             _, speed = run_episodes(policy, todo, partial(self._episode_env, recording=recording), switching=mode,
-                                    rule=rule, stride=run.stride, greedy=run.greedy, seed=run.seed,
+                                    rule=rule, stride=run.stride, greedy=run.greedy,
+                                    greedy_actions=run.greedy_actions, seed=run.seed,
                                     batch_size=run.batch_size, learnable=learnable, on_done=on_done,
                                     make_actor=self._actor_maker(), stop_on_success=True, progress=self.progress)
         except BaseException:
@@ -409,7 +415,8 @@ class _E2Job:
             return
         todo, run = self._plan(policy, "reference", composites), self.settings
         _, speed = run_episodes(policy, todo, self._bare_env, switching="off", stride=run.stride,
-                                greedy=run.greedy, seed=run.seed, batch_size=run.batch_size,
+                                greedy=run.greedy, greedy_actions=run.greedy_actions, seed=run.seed,
+                                batch_size=run.batch_size,
                                 on_done=partial(self._finish_reference, policy=policy, ident=ident),
                                 make_actor=self._actor_maker(), stop_on_first_success=True, progress=self.progress)
         self.stats[f"{policy.name}|reference"] = speed

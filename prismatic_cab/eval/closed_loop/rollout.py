@@ -13,7 +13,8 @@ steps. Switching (the active sub-instruction):
   that new readout belongs to the switch step, which the restarted window does not count).
 
 A switch also happens under ``fs`` mid-chunk the same way. Actions are sampled from the policy
-(temperature 1) with one seeded generator per batch of episodes, or taken greedily; episodes run
+(temperature 1) with one seeded generator per batch of episodes, or taken greedily (``greedy``: every token;
+``greedy_actions``: the actions only, a How-ON BPT token still sampled); episodes run
 in fixed groups of ``batch_size`` in the order given, so a rerun of the same group is identical.
 
 Scripted control (``make_actor``): another actor (the testbed's scripted expert, which follows the
@@ -126,11 +127,12 @@ def _chunk_scores(policy: EvalPolicy, prediction, readout: str, learnable) -> np
     return policy.readout_scores(prediction.completion.double().cpu().numpy(), readout, learnable)
 
 
-def _query(policy: EvalPolicy, running: list[_Running], stride: int, greedy: bool, generator, readout: str,
-           learnable) -> None:
+def _query(policy: EvalPolicy, running: list[_Running], schedule: _Schedule, generator) -> None:
+    stride, readout, learnable = schedule.stride, schedule.readout, schedule.learnable
     frames = torch.as_tensor(np.stack([policy.stack_frames(r.history) for r in running])).to(policy.device)
     ids, mask = policy.encode_instructions([r.instruction for r in running])
-    pred = policy.policy.predict(frames, ids, mask, chunk_len=stride, greedy=greedy, generator=generator)
+    pred = policy.policy.predict(frames, ids, mask, chunk_len=stride, greedy=schedule.greedy,
+                                 greedy_actions=schedule.greedy_actions, generator=generator)
     scores = _chunk_scores(policy, pred, readout, learnable)
     buttons, mice = pred.button_ids.cpu().numpy(), pred.mouse_ids.cpu().numpy()
     decode = policy.policy.action_tokenizer.decode
@@ -159,7 +161,8 @@ class _Schedule:
     switching: str
     rule: SwitchRule | None
     stride: int
-    greedy: bool
+    greedy: bool             # argmax of every token (BPT and actions)
+    greedy_actions: bool     # argmax of the action tokens only (a How-ON BPT token is still sampled)
     readout: str
     learnable: object
     stop_on_success: bool
@@ -251,8 +254,7 @@ def _step_envs(live: list[_Running], schedule: _Schedule) -> None:
 
 def _run_group(policy: EvalPolicy, running: list[_Running], generator, schedule: _Schedule) -> int:
     """Step one group of episodes to its horizon (or until every episode finished); returns its env steps."""
-    ask = lambda rs: _query(policy, rs, schedule.stride, schedule.greedy, generator,  # noqa: E731
-                            schedule.readout, schedule.learnable)
+    ask = lambda rs: _query(policy, rs, schedule, generator)  # noqa: E731
     env_steps = 0
     for t in range(max(r.env.max_steps for r in running)):
         live = [r for r in running if t < r.env.max_steps and not r.finished]
@@ -269,7 +271,7 @@ def _run_group(policy: EvalPolicy, running: list[_Running], generator, schedule:
 @torch.no_grad()
 def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callable[[EpisodeSpec], EvalEnv], *,
                  switching: str = "off", rule: SwitchRule | None = None, stride: int = 4, greedy: bool = False,
-                 seed: int = 0, batch_size: int = 8, learnable=None,
+                 greedy_actions: bool = False, seed: int = 0, batch_size: int = 8, learnable=None,
                  on_done: Callable[[EpisodeResult, EvalEnv], None] | None = None,
                  make_actor: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
                  make_labeller: Callable[[EpisodeSpec, EvalEnv], Callable[[], dict]] | None = None,
@@ -286,8 +288,8 @@ def run_episodes(policy: EvalPolicy, specs: list[EpisodeSpec], make_env: Callabl
         raise ValueError(f"expert_share: expected a share in [0, 1] with make_labeller given, got {expert_share!r}")
     if make_labeller is not None and make_actor is not None:
         raise ValueError("make_labeller: expert labels are for learned control (make_actor given)")
-    schedule = _Schedule(switching, rule, stride, greedy, rule.kernel if rule is not None else "full", learnable,
-                         stop_on_success, stop_on_first_success, float(expert_share))
+    schedule = _Schedule(switching, rule, stride, greedy, greedy_actions, rule.kernel if rule is not None else "full",
+                         learnable, stop_on_success, stop_on_first_success, float(expert_share))
     results, env_steps, start = [], 0, time.perf_counter()
     bar = tqdm(total=len(specs), desc=f"e2 {policy.name} {switching}", unit="ep", disable=not progress)
     for lo in range(0, len(specs), batch_size):

@@ -14,6 +14,7 @@ from prismatic_cab.sim import COMPOSITES, TASKS, make_env, make_expert
 from prismatic_cab.sim import gui as G
 from prismatic_cab.sim.experts import idle
 from prismatic_cab.sim.recorder import record_episode
+from prismatic_cab.sim.world import angle_to
 
 
 def rollout(task, seed, steps=600, size=(64, 64)):
@@ -212,3 +213,42 @@ def test_intended_labels_keep_the_noised_episode_and_replace_only_the_noises_act
     assert not any(d and not n for d, n in zip(differs, acted))           # only lines the noise acted on changed
     with pytest.raises(ValueError, match="labels: expected one of"):
         record_noisy_episode("mine:oak_log", 3, tmp_path, "x", noise=0.4, max_steps=5, labels="clean")
+
+
+def test_an_observable_expert_acts_only_on_what_the_frames_show():
+    """``view="observable"`` (issue 18's flag): while no cow is in the field of view the expert turns one way and does
+    not walk, and while the cow is in the crosshair it holds attack (the privileged one times it by the unseen
+    cooldown); it still completes the task. The privileged expert turns toward the unseen cow both ways."""
+    from prismatic_cab.sim.experts.base import IN_VIEW, SEARCH_TURN
+
+    def rollout(view: str, seed: int):
+        env = make_env("combat:cow", seed=seed, render_size=(64, 36), max_steps=600, draw_cursor=False)
+        expert = make_expert(env, seed=seed, view=view)
+        unseen, aimed = [], []
+        for _ in range(600):
+            p = env.player
+            hidden = all(abs(angle_to(p.x, p.z, p.yaw, m.x, m.z)) > IN_VIEW for m in env.mobs if m.kind == "cow")
+            mob = env._target()[0]
+            in_crosshair = mob is not None and mob.kind == "cow"
+            a = expert()
+            if hidden and a["camera"][1] != 0:
+                unseen.append((float(a["camera"][1]), int(a["forward"])))
+            if in_crosshair and a["camera"].any():   # not a hesitation step
+                aimed.append(int(a["attack"]))
+            env.step(a)
+            if env.success_t[0] is not None:
+                break
+        return unseen, aimed, env
+
+    searched, held, privileged, timed = [], [], [], []
+    for seed in (6, 9, 10):   # seeds whose cow starts out of view
+        unseen, aimed, env = rollout("observable", seed)
+        assert env.success_t[0] is not None, seed
+        searched, held = searched + unseen, held + aimed
+        unseen, aimed, _ = rollout("privileged", seed)
+        privileged, timed = privileged + unseen, timed + aimed
+    assert len(searched) > 20 and all(yaw > SEARCH_TURN - 5 and not fwd for yaw, fwd in searched)
+    assert any(yaw < 0 for yaw, _ in privileged) and any(yaw > 0 for yaw, _ in privileged)
+    assert len(held) > 5 and all(held) and 0 < sum(timed) < len(timed)
+    with pytest.raises(ValueError, match="view: expected one of"):
+        make_expert(make_env("combat:cow", seed=1), view="oracle")

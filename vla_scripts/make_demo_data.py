@@ -8,6 +8,9 @@ Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorde
 ``--full_horizon true`` records all 600 steps of every episode, as an evaluation bank does (issue 18's flag).
 ``--labels intended`` writes, on the lines where the noise acted, the expert's own action for that state instead of
 the executed one (DART-style behaviour-cloning targets; same episodes, same frames; issue 18's flag, off by default).
+``--view observable`` records an expert whose actions follow from what the frames show: it searches for a target
+out of view (a fixed turn) instead of turning straight to it, and holds attack on a mob in the crosshair instead of
+timing it by the unseen cooldown (issue 18's flag, off by default).
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ def main(argv: Sequence[str]) -> dict:
     cfg = parse_cli(DemoDataConfig, argv)
     truth = make_demo_recordings(cfg.out, cfg.tasks, cfg.episodes_per_task, cfg.seed, cfg.workers,
                                  progress=sys.stderr.isatty(), noise=cfg.noise, purpose=cfg.split,
-                                 full_horizon=cfg.full_horizon, labels=cfg.labels)
+                                 full_horizon=cfg.full_horizon, labels=cfg.labels, view=cfg.view)
     summary = {"out": cfg.out, "episodes": len(truth["episodes"]), "events": len(truth["events"]),
-               "noise": cfg.noise, "labels": cfg.labels,
+               "noise": cfg.noise, "labels": cfg.labels, "view": cfg.view,
                "successes": sum(bool(e["success"]) for e in truth["episodes"])}
     print(json.dumps(summary))
     return summary

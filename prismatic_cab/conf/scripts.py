@@ -114,6 +114,7 @@ class DemoDataConfig:
     split: str = "train"                 # train | dev: which seed range (dev: held-out shards for the dev curves)
     full_horizon: bool = False           # record all 600 steps (the expert idles after success, as in a bank)
     labels: str = "executed"             # executed | intended: a noised line holds what the expert meant (DART)
+    view: str = "privileged"             # privileged | observable: the expert acts only on what the frames show
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
@@ -122,6 +123,7 @@ class DemoDataConfig:
         require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
         require(self.split in ("train", "dev"), "split", "one of ['train', 'dev']", self.split)
         require(self.labels in ("executed", "intended"), "labels", "one of ['executed', 'intended']", self.labels)
+        require(self.view in ("privileged", "observable"), "view", "one of ['privileged', 'observable']", self.view)
 
 
 # --- vla_scripts/plot_metrics.py ----------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from prismatic_cab.sim.env import make_env
 from prismatic_cab.sim.experts import make_expert
+from prismatic_cab.sim.experts.base import VIEWS
 from prismatic_cab.sim.recorder import EpisodeRecorder, record_episode
 from prismatic_cab.sim.seeds import SEED_RANGES, check_seed
 from prismatic_cab.sim.tasks import TASKS
@@ -28,7 +29,8 @@ LABELS = ("executed", "intended")
 
 
 def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, noise: float,
-                         max_steps: int = 600, full_horizon: bool = False, labels: str = "executed") -> dict:
+                         max_steps: int = 600, full_horizon: bool = False, labels: str = "executed",
+                         view: str = "privileged") -> dict:
     """``record_episode`` with a noised expert (``make_expert(env, seed=seed, noise=noise)``).
 
     ``labels="intended"`` writes, on the lines where the noise acted, the expert's own action for that state
@@ -37,7 +39,7 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
     if labels not in LABELS:
         raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
-    expert = make_expert(env, seed=seed + 7919, noise=noise)   # the noiseless expert's default seed
+    expert = make_expert(env, seed=seed + 7919, noise=noise, view=view)   # the noiseless expert's default seed
     recorder = EpisodeRecorder(env, out_dir, name)
     try:
         for _ in range(max_steps):
@@ -56,17 +58,18 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
 
 
 def _job(args) -> dict:
-    out, task, seed, name, noise, full_horizon, labels = args
+    out, task, seed, name, noise, full_horizon, labels, view = args
     if noise == 0:   # the noiseless expert: every action is the intended one
-        return record_episode(task, seed, out, name, full_horizon=full_horizon)
-    return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon, labels=labels)
+        return record_episode(task, seed, out, name, full_horizon=full_horizon, view=view)
+    return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon, labels=labels, view=view)
 
 
 def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_task: int, seed: int,
                          workers: int = 1, progress: bool = False, noise: float = 0.0, purpose: str = "train",
-                         full_horizon: bool = False, labels: str = "executed") -> dict:
+                         full_horizon: bool = False, labels: str = "executed", view: str = "privileged") -> dict:
     """Record ``episodes_per_task`` expert episodes per task; ``purpose`` "dev" draws the seeds from the dev range
-    (held-out shards for the trainer's dev curves: no layout of any training episode) and names them ``-dev-``."""
+    (held-out shards for the trainer's dev curves: no layout of any training episode) and names them ``-dev-``.
+    ``view``: whether the expert acts on what a player cannot see (``sim.experts.base``)."""
     if purpose not in ("train", "dev"):
         raise ValueError(f"split: expected 'train' or 'dev', got {purpose!r}")
     offset = SEED_RANGES[purpose][0]
@@ -75,6 +78,8 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
         raise ValueError(f"noise: expected a behaviour-noise level in [0, 1], got {noise!r}")
     if labels not in LABELS:
         raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
+    if view not in VIEWS:
+        raise ValueError(f"view: expected one of {list(VIEWS)}, got {view!r}")
     tasks = list(tasks or DEFAULT_DEMO_TASKS)
     unknown = [t for t in tasks if t not in TASKS]
     if unknown:
@@ -85,7 +90,7 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
             episode_seed = check_seed(offset + seed * 100_003 + k * 7 + sum(map(ord, task)), purpose)
             group, target = task.split(":")
             jobs.append((str(out), task, episode_seed, f"testbed/{group}-{target}{tag}-s{seed}-{k:04d}",
-                         float(noise), bool(full_horizon), labels))
+                         float(noise), bool(full_horizon), labels, view))
     if workers > 1:
         with mp.get_context("spawn").Pool(workers) as pool:
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))
@@ -94,6 +99,6 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
     truth = {"events": [e for r in results for e in r["events"]],
              "episodes": [{"recording": r["recording"], "task": r["task"], "success": r["success"],
                            "t_star": r["t_star"], "steps": r["steps"]} for r in results],
-             "source": "testbed", "noise": float(noise), "labels": labels}
+             "source": "testbed", "noise": float(noise), "labels": labels, "view": view}
     atomic_write_json(Path(out) / "ground_truth.json", truth)
     return truth

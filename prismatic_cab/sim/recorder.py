@@ -69,11 +69,12 @@ class EpisodeRecorder:
 
 
 def record_episode(task: str, seed: int, out_dir: str | Path, name: str, max_steps: int = 600,
-                   full_horizon: bool = False) -> dict:
+                   full_horizon: bool = False, view: str = "privileged") -> dict:
     """One noiseless expert episode; it stops once the expert is done unless ``full_horizon`` (then it runs all
-    ``max_steps``, the expert idling after success as in an evaluation bank's episodes)."""
+    ``max_steps``, the expert idling after success as in an evaluation bank's episodes). ``view``: the expert's
+    (``sim.experts.base``)."""
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
-    expert = make_expert(env)
+    expert = make_expert(env, view=view)
     recorder = EpisodeRecorder(env, out_dir, name)
     try:
         for _ in range(max_steps):

@@ -6,6 +6,14 @@ subtask needs them, and keeps acting for a while after the last success so recor
 post-boundary behaviour. It follows ``env.active`` (set by the caller or a switcher). The group
 skills live in ``world_skills`` (mine, combat) and ``gui_skills`` (craft, smelt); the optional
 behaviour noise in ``noise``.
+
+``view`` says whether the expert may act on what a player cannot see. ``privileged`` (the default, every
+recording so far): it turns straight toward the nearest target wherever it is and swings at a mob only when
+the (unseen) attack cooldown has run out. ``observable`` (issue 18's behaviour-cloning lever): its actions
+follow from what the frames show -- a target outside the 70-degree field of view is searched for by turning
+one way at a fixed rate, targets in view are preferred to nearer ones behind, and attack is held while a
+mob is in the crosshair (the hit lands when the cooldown allows, as holding the button does in the game).
+A policy imitating it from pixels is then not asked to know where an unseen cow is, nor a hidden counter.
 """
 
 from __future__ import annotations
@@ -20,10 +28,14 @@ from prismatic_cab.sim import gui as G
 from prismatic_cab.sim.experts import gui_skills, world_skills
 from prismatic_cab.sim.experts.noise import ExpertNoise, NoiseInjector, as_noise
 from prismatic_cab.sim.items import BLOCK_ID
+from prismatic_cab.sim.render import FOV
 from prismatic_cab.sim.world import angle_to
 
 MAX_TURN = 9.5     # degrees per step (inside the mu-law camera range)
 MAX_CURSOR = 4.0   # degrees (x 6.7 px) per step when steering the GUI cursor
+VIEWS = ("privileged", "observable")
+IN_VIEW = FOV / 2 - 5.0   # degrees off the view axis within which a target counts as seen (5 of margin)
+SEARCH_TURN = 8.0         # degrees per step of the observable expert's search turn (always the same way)
 
 
 def idle() -> dict:
@@ -34,8 +46,11 @@ def idle() -> dict:
 
 class Expert:
     def __init__(self, env, seed: int | None = None, post_steps: tuple[int, int] = (30, 90),
-                 noise: float | ExpertNoise = 0.0) -> None:
+                 noise: float | ExpertNoise = 0.0, view: str = "privileged") -> None:
+        if view not in VIEWS:
+            raise ValueError(f"view: expected one of {list(VIEWS)}, got {view!r}")
         self.env = env
+        self.view = view
         seed = seed if seed is not None else env._seed + 7919
         self.rng = np.random.default_rng(seed)
         self.noise = NoiseInjector(as_noise(noise), seed)
@@ -55,11 +70,28 @@ class Expert:
         pitch = float(np.clip((want_pitch - p.pitch) * 0.3 + self.rng.normal(0, 0.6), -MAX_TURN, MAX_TURN))
         a["camera"] = np.array([pitch, yaw])
 
+    def in_view(self, tx: float, tz: float) -> bool:
+        """Whether (tx, tz) lies within the field of view (by angle; what a player could see of it)."""
+        p = self.env.player
+        return abs(angle_to(p.x, p.z, p.yaw, tx, tz)) <= IN_VIEW
+
+    def nearest(self, points: list, xz) -> object:
+        """The nearest of ``points`` (``xz(point)`` -> (x, z)); ``view="observable"``: the nearest in view, if any."""
+        p = self.env.player
+        pool = points
+        if self.view == "observable":
+            pool = [q for q in points if self.in_view(*xz(q))] or points
+        return min(pool, key=lambda q: math.hypot(xz(q)[0] - p.x, xz(q)[1] - p.z))
+
     def _go(self, a: dict, tx: float, tz: float, stop: float) -> bool:
-        """Turn toward (tx, tz) and walk until within ``stop``; True once there and facing it."""
+        """Turn toward (tx, tz) and walk until within ``stop``; True once there and facing it. With
+        ``view="observable"`` a target out of view is searched for: a fixed turn, no step."""
         p = self.env.player
         delta = angle_to(p.x, p.z, p.yaw, tx, tz)
         dist = math.hypot(tx - p.x, tz - p.z)
+        if self.view == "observable" and abs(delta) > IN_VIEW:
+            self._turn(a, SEARCH_TURN)
+            return False
         self._turn(a, delta)
         if self.unstick > 0:  # sidestep out of a corner
             self.unstick -= 1
@@ -85,6 +117,9 @@ class Expert:
             cells = np.array([c for c in cells if tuple(int(v) for v in c) not in exclude]).reshape(-1, 2)
         if not len(cells):
             return None
+        if self.view == "observable":
+            seen = np.array([self.in_view(c[0] + 0.5, c[1] + 0.5) for c in cells])
+            cells = cells[seen] if seen.any() else cells
         d = np.hypot(cells[:, 0] + 0.5 - p.x, cells[:, 1] + 0.5 - p.z)
         return tuple(int(v) for v in cells[int(d.argmin())])
 

@@ -47,14 +47,17 @@ def combat(ex, a: dict, target: str) -> None:
     if not mobs:
         return
     p = env.player
-    mob = min(mobs, key=lambda m: math.hypot(m.x - p.x, m.z - p.z))
+    mob = ex.nearest(mobs, lambda m: (m.x, m.z))
     if mob.spec.behaviour == "explode" and _creeper_retreat(ex, a, mob):
         return
     facing = ex._go(a, mob.x, mob.z, 1.6)
     hit_mob, block = env._target()
     dist = math.hypot(mob.x - p.x, mob.z - p.z)
     if hit_mob is mob or (facing and dist < 3.0 and block is None):
-        a["attack"] = int(env.attack_cooldown == 0 and ex.rng.random() < 0.8)
+        if ex.view == "observable":   # held: the hit lands once the unseen cooldown allows
+            a["attack"] = 1
+        else:
+            a["attack"] = int(env.attack_cooldown == 0 and ex.rng.random() < 0.8)
     elif block is not None and dist < 3.5 and abs(angle_to(p.x, p.z, p.yaw, mob.x, mob.z)) < 15:
         if BLOCKS[int(env.grid[block])].name in STATIONS:
             ex.unstick = max(ex.unstick, 16)  # never break a workstation: step around it
@@ -79,5 +82,5 @@ def _creeper_retreat(ex, a: dict, mob) -> bool:
     ex.stuck = ex.stuck + 1 if pos == ex.last_pos else 0
     ex.last_pos = pos
     hit_mob, _ = env._target()
-    a["attack"] = int(hit_mob is mob and env.attack_cooldown == 0)
+    a["attack"] = int(hit_mob is mob and (ex.view == "observable" or env.attack_cooldown == 0))
     return True

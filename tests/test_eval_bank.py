@@ -34,7 +34,7 @@ def _demo_seeds(monkeypatch, tmp_path, base_seed: int, episodes: int) -> set[int
 
     seen = set()
 
-    def fake_record(task, seed, out, name, full_horizon=False):
+    def fake_record(task, seed, out, name, full_horizon=False, view="privileged"):
         seen.add(seed)
         return {"recording": name, "task": task, "success": False, "t_star": None, "steps": 0, "events": []}
 

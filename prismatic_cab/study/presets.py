@@ -175,10 +175,11 @@ def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
             "--tasks", listing(tasks))
 
 
-#: issue 18's behaviour-cloning levers, each measured alone (docs/results/testbed_sweep.md, "The policy acts"): the
-#: lines of a noised expert hold the expert's own action where the noise acted (``--labels intended``: the noise's
-#: random actions are not targets), a learning rate 10x the configs' 3e-4 (at 3e-4 the action head stayed the
-#: constant predictor for 1,000 steps) and the vision tower trained (a frozen random tower is a random projection)
+#: issue 18's behaviour-cloning recipe (docs/results/testbed_sweep.md, "The policy acts"): the lines of a noised
+#: expert hold the expert's own action where the noise acted (``--labels intended``: the noise's random actions are
+#: not targets; neutral at noise 0.1 by its own ablation row, kept for the noise-0.4 recordings whose label entropy it
+#: cuts 2.21 -> 0.83 nats), a learning rate 10x the configs' 3e-4 (at 3e-4 the action head stayed the constant
+#: predictor for 1,000 steps) and the vision tower trained (a frozen random tower is a random projection)
 LEARNING_RECORDINGS = ("--labels", "intended")
 LEARNING_TRAINING = ("--optimizer.lr", "0.003", "--model.freeze_vision", "false")
 

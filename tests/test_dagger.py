@@ -95,6 +95,8 @@ def test_record_dagger_folder_resumes_and_refuses_other_settings(policy, tmp_pat
     assert {p: p.stat().st_mtime_ns for p in out.glob("*.mp4")} == stamp   # done episodes are not rolled out again
     with pytest.raises(ValueError, match=f"{SETTINGS_FILE}.*expert_share"):
         record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.25, horizon=HORIZON)
+    with pytest.raises(ValueError, match=f"{SETTINGS_FILE}.*greedy_actions"):
+        record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.5, horizon=HORIZON, greedy_actions=True)
 
 
 def test_a_stop_mid_rollout_drops_the_unpublished_recordings_and_the_rerun_resumes(policy, tmp_path, monkeypatch):

@@ -73,6 +73,7 @@ class RecordDaggerConfig:
     stride: int = 4                       # the policy's query stride (the deployed one)
     batch_size: int = 8                   # episodes per policy call
     greedy: bool = False                  # argmax the policy's tokens instead of sampling
+    greedy_actions: bool = False          # argmax the actions only (a How-ON BPT token still sampled)
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)

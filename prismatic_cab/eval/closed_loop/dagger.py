@@ -51,7 +51,8 @@ def plan_dagger(tasks: list[str], episodes_per_task: int, seed: int) -> list[dic
 
 def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episodes_per_task: int, seed: int,
                   expert_share: float = 0.0, label_noise: float = 0.0, horizon: int | None = None, stride: int = 4,
-                  batch_size: int = 8, greedy: bool = False, progress: bool = False) -> dict:
+                  batch_size: int = 8, greedy: bool = False, greedy_actions: bool = False,
+                  progress: bool = False) -> dict:
     """Record (or resume) the DAgger folder ``out``; returns its summary (also ``out/dagger.json``)."""
     from prismatic_cab.eval.exported.policy import EvalPolicy
     from prismatic_cab.sim.experts import make_expert
@@ -61,7 +62,7 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
     out = Path(out)
     settings = {"export": str(export), "tasks": list(tasks), "episodes_per_task": episodes_per_task, "seed": seed,
                 "expert_share": expert_share, "label_noise": label_noise, "horizon": horizon, "stride": stride,
-                "greedy": greedy}
+                "greedy": greedy, "greedy_actions": greedy_actions}
     plan = plan_dagger(tasks, episodes_per_task, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
@@ -73,7 +74,8 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
                 out, EvalPolicy.load(export), todo, horizon,
                 lambda job, result: {**job, "t_star": result.first_success[0], "length": result.length,
                                      "expert_steps": result.extra["expert_steps"]},
-                switching="off", stride=stride, greedy=greedy, seed=seed, batch_size=batch_size,
+                switching="off", stride=stride, greedy=greedy, greedy_actions=greedy_actions, seed=seed,
+                batch_size=batch_size,
                 expert_share=expert_share, progress=progress,
                 make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise))
         episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -250,5 +251,12 @@ def test_an_observable_expert_acts_only_on_what_the_frames_show():
     assert len(searched) > 20 and all(yaw > SEARCH_TURN - 5 and not fwd for yaw, fwd in searched)
     assert any(yaw < 0 for yaw, _ in privileged) and any(yaw > 0 for yaw, _ in privileged)
     assert len(held) > 5 and all(held) and 0 < sum(timed) < len(timed)
+    # a target in view is preferred to a nearer one behind (mobs and blocks share ``candidates``)
+    env = make_env("combat:cow", seed=1, render_size=(64, 36))
+    p, rad = env.player, math.radians(env.player.yaw)
+    ahead = (p.x + 5 * math.cos(rad), p.z + 5 * math.sin(rad))
+    behind = (p.x - 2 * math.cos(rad), p.z - 2 * math.sin(rad))
+    assert make_expert(env, view="observable").nearest([behind, ahead], lambda q: q) == ahead
+    assert make_expert(env, view="privileged").nearest([behind, ahead], lambda q: q) == behind
     with pytest.raises(ValueError, match="view: expected one of"):
         make_expert(make_env("combat:cow", seed=1), view="oracle")

@@ -150,7 +150,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
     # the learn preset's verdict on the smoke study's control scores (its stages are these same commands)
     controls = E1Results.load(out / "e1_controls" / "eval" / "results.json")
     paired = {m: paired_against_constant(out / "e1_controls", row, 50) for m, row in LEARN_ROWS.items()}
-    single = E2Results.from_json(json.loads((out / "e2_single" / "results.json").read_text()), "e2_single")
+    single = E2Results.load(out / "e2_single" / "results.json")
     verdict = learn_verdict(controls, {m: read_metrics(out / "train" / m).dev[-1] for m in LEARN_ROWS}, paired, single)
     assert set(verdict["methods"]) == {"binary", "cab"} and verdict["constant"]["step_auroc"] in (0.5, None)
     for m, row in verdict["methods"].items():

@@ -68,10 +68,10 @@ def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict
 
 
 def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[str, dict],
-                  single_sr: E2Results | None = None) -> dict:
-    """Per method: dev window AUROC, test metrics beside the constant control's, and whether it beats the control
-    (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5); with
-    ``single_sr``, the method's learned-control Single-SR and its 95% CI."""
+                  single_sr: E2Results) -> dict:
+    """Per method: dev window AUROC, test metrics beside the constant control's, whether it beats the control
+    (a paired F1 or one-shot F1 difference whose 95% CI lies above 0, and a step AUROC above 0.5), and its
+    learned-control Single-SR with its 95% CI (``single_sr``: the e2_single results)."""
     const = results.row(CONSTANT_CONTROL).test
     out = {"always_fire_f1": results.always_fire_f1, "n_episodes": results.n_episodes,
            "n_events": results.n_events,
@@ -88,12 +88,11 @@ def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[st
             "minus_constant": {k: paired[method][k] for k in ("f1", "oneshot_f1", "step_ap")},
             "learns": (above["f1"] or above["oneshot_f1"]) and (test.step_auroc or 0.0) > 0.5,
             "action_head": action_head(last_dev[method])}
-        if single_sr is not None:
-            entry = single_sr.entry(method, "fs")
-            if entry is None:
-                raise ValueError(f"e2_single/results.json: expected a Single-SR entry of {method!r} (fs)")
-            rate, ci = entry.cell("single_sr")
-            out["methods"][method]["single_sr"] = {"rate": rate, "ci": ci, "episodes": entry.n_single}
+        entry = single_sr.entry(method, "fs")
+        if entry is None:
+            raise ValueError(f"e2_single/results.json: expected a Single-SR entry of {method!r} (fs)")
+        rate, ci = entry.cell("single_sr")
+        out["methods"][method]["single_sr"] = {"rate": rate, "ci": ci, "episodes": entry.n_single}
     return out
 
 
@@ -119,9 +118,7 @@ def run_learn(out: Path, p: StudyPreset) -> dict:
         dev = read_metrics(out / "train" / m).dev
         last_dev[m] = dev[-1] if dev else {}
     paired = {m: paired_against_constant(out / "e1_controls", row, p.bootstrap) for m, row in LEARN_ROWS.items()}
-    single_sr = E2Results.from_json(json.loads((out / "e2_single" / "results.json").read_text()),
-                                    str(out / "e2_single" / "results.json"))
-    verdict = learn_verdict(results, last_dev, paired, single_sr)
+    verdict = learn_verdict(results, last_dev, paired, E2Results.load(out / "e2_single" / "results.json"))
     verdict["stage_seconds"] = {k: r["seconds"] for k, r in records.items()}
     (out / "learn.json").write_text(json.dumps(verdict, indent=1))
     return verdict

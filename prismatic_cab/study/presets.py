@@ -181,7 +181,8 @@ def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
 #: cuts 2.21 -> 0.83 nats), a learning rate 10x the configs' 3e-4 (at 3e-4 the action head stayed the constant
 #: predictor for 1,000 steps) and the vision tower trained (a frozen random tower is a random projection)
 LEARNING_RECORDINGS = ("--labels", "intended")
-LEARNING_TRAINING = ("--optimizer.lr", "0.003", "--model.freeze_vision", "false")
+LEARNING_RATE = ("--optimizer.lr", "0.003")
+LEARNING_TRAINING = (*LEARNING_RATE, "--model.freeze_vision", "false")
 
 SWEEP_METHOD = "cab_when"
 
@@ -208,7 +209,7 @@ PRESETS: dict[str, StudyPreset] = {
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
         e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=4,
-        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8", *LEARNING_TRAINING[:2]),
+        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8", *LEARNING_RATE),
         frame_size=224, pipeline="study", extra_train_noise=(0.4,),
         record_extra=BANK_LIKE_RECORDINGS + LEARNING_RECORDINGS, shards_extra=bank_like_shards(FULL_TASKS),
         e2_greedy_actions=True),

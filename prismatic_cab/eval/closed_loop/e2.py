@@ -78,8 +78,7 @@ ENVIRONMENTS = ("testbed", "minestudio")
 CONTROLS = ("learned", "scripted")
 #: what produced a record (its ``settings``), in the order a refusal names the first difference
 SETTINGS = ("export_sha256", "export_config_sha256", "calibration_sha256", "readout", "horizon", "seed", "greedy",
-            "greedy_actions",
-            "stride", "batch_size", "control", "expert_noise", "env")
+            "greedy_actions", "stride", "batch_size", "control", "expert_noise", "env")
 EXPORT_SETTINGS = ("export_sha256", "export_config_sha256")   # compared when this run evaluates the record's export
 CD_SETTINGS = ("calibration_sha256", "readout")                # read by CD episodes only (null in the others)
 #: what an E2 run writes into its folder, and so what ``--overwrite true`` deletes (nothing else is touched)

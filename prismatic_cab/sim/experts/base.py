@@ -75,13 +75,17 @@ class Expert:
         p = self.env.player
         return abs(angle_to(p.x, p.z, p.yaw, tx, tz)) <= IN_VIEW
 
-    def nearest(self, points: list, xz) -> object:
-        """The nearest of ``points`` (``xz(point)`` -> (x, z)); ``view="observable"``: the nearest in view, if any."""
+    def candidates(self, points, xz):
+        """The targets to choose among (``xz(point)`` -> (x, z)): all of them, or with ``view="observable"`` those in
+        view when any is."""
+        if self.view != "observable":
+            return points
+        return [q for q in points if self.in_view(*xz(q))] or points
+
+    def nearest(self, points, xz):
+        """The nearest of ``candidates(points, xz)``."""
         p = self.env.player
-        pool = points
-        if self.view == "observable":
-            pool = [q for q in points if self.in_view(*xz(q))] or points
-        return min(pool, key=lambda q: math.hypot(xz(q)[0] - p.x, xz(q)[1] - p.z))
+        return min(self.candidates(points, xz), key=lambda q: math.hypot(xz(q)[0] - p.x, xz(q)[1] - p.z))
 
     def _go(self, a: dict, tx: float, tz: float, stop: float) -> bool:
         """Turn toward (tx, tz) and walk until within ``stop``; True once there and facing it. With
@@ -117,9 +121,7 @@ class Expert:
             cells = np.array([c for c in cells if tuple(int(v) for v in c) not in exclude]).reshape(-1, 2)
         if not len(cells):
             return None
-        if self.view == "observable":
-            seen = np.array([self.in_view(c[0] + 0.5, c[1] + 0.5) for c in cells])
-            cells = cells[seen] if seen.any() else cells
+        cells = np.asarray(self.candidates(cells, lambda c: (c[0] + 0.5, c[1] + 0.5)))
         d = np.hypot(cells[:, 0] + 0.5 - p.x, cells[:, 1] + 0.5 - p.z)
         return tuple(int(v) for v in cells[int(d.argmin())])
 

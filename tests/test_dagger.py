@@ -26,13 +26,13 @@ def policy(tmp_path_factory):
     return EvalPolicy.load(make_export(tmp_path_factory.mktemp("exports") / "how_off", tiny_config("how-off"), 3))
 
 
-def _record(policy, out, **kwargs) -> list[dict]:
+def _record(policy, out, seed=SEED, **kwargs) -> list[dict]:
     """One episode recorded to ``out``; returns its jsonl lines."""
     def make_env(spec):
         env = TestbedEnv(spec.tasks, max_steps=HORIZON)
         env.record_to(out, "ep")
         return env
-    run_episodes(policy, [EpisodeSpec("ep", (TASK,), SEED)], make_env, seed=1, batch_size=1,
+    run_episodes(policy, [EpisodeSpec("ep", (TASK,), seed)], make_env, seed=1, batch_size=1,
                  on_done=lambda result, env: env.close(), **kwargs)
     return [json.loads(line) for line in (out / "ep.jsonl").read_text().splitlines()]
 
@@ -97,6 +97,23 @@ def test_record_dagger_folder_resumes_and_refuses_other_settings(policy, tmp_pat
         record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.25, horizon=HORIZON)
     with pytest.raises(ValueError, match=f"{SETTINGS_FILE}.*greedy_actions"):
         record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.5, horizon=HORIZON, greedy_actions=True)
+    with pytest.raises(ValueError, match=f"{SETTINGS_FILE}.*view"):
+        record_dagger(out, export, [TASK], 2, seed=100, expert_share=0.5, horizon=HORIZON, view="observable")
+
+
+@pytest.mark.parametrize("view", ["privileged", "observable"])
+def test_the_labelling_expert_has_the_view_asked_for(policy, tmp_path, view):
+    """beta = 1 through ``record_dagger``: the folder's episode is that view's scripted expert's own."""
+    record_dagger(tmp_path / "dagger", policy.export_dir, [TASK], 1, seed=100, expert_share=1.0, horizon=HORIZON,
+                  view=view)
+    lines = (tmp_path / "dagger" / "mine-oak_log-d100-0000.jsonl").read_text().splitlines()
+    dagger = [json.loads(line) for line in lines]
+    scripted = {v: _record(policy, tmp_path / v, seed=100 * 100_000,
+                           make_actor=lambda spec, env, v=v: make_expert(env.env, seed=spec.seed, view=v))
+                for v in ("privileged", "observable")}
+    assert scripted["privileged"] != scripted["observable"]   # the seed's log starts out of view: the views differ
+    assert [{k: x[k] for k in STATE + ACTION} for x in dagger] == \
+        [{k: x[k] for k in STATE + ACTION} for x in scripted[view]]
 
 
 def test_a_stop_mid_rollout_drops_the_unpublished_recordings_and_the_rerun_resumes(policy, tmp_path, monkeypatch):

@@ -74,10 +74,12 @@ class RecordDaggerConfig:
     batch_size: int = 8                   # episodes per policy call
     greedy: bool = False                  # argmax the policy's tokens instead of sampling
     greedy_actions: bool = False          # argmax the actions only (a How-ON BPT token still sampled)
+    view: str = "privileged"              # privileged | observable: the labelling expert's view (make_demo_data)
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(bool(self.export), "export", "an export folder", self.export)
+        require(self.view in ("privileged", "observable"), "view", "one of ['privileged', 'observable']", self.view)
         require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.seed >= 0, "seed", "an integer >= 0", self.seed)

@@ -6,15 +6,17 @@ trained on expert episodes fires on exactly those rollouts (issue 18). DAgger (R
 states the *policy* visits and labels each with the expert's action for that state; training on them teaches
 both heads what to do -- and what is not a completion -- where the policy actually goes.
 
-Each episode runs the policy in closed loop (``rollout.run_episodes``, switching OFF, the deployed query stride)
-with ``make_expert(seed=episode seed, noise=label_noise)`` asked at every step; the VPT recording writes the
-expert's label as the line's action (``sim.recorder``), and executes it instead of the policy's with probability
-``expert_share`` per step (DAgger's beta; 0 = pure policy states). Events and t* come from the executed episode's
-counters, as for any recording, so ``build_shards.py`` reads the folder as it is. Seeds are train-split seeds
-(``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train seeds by another
-rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed + 1 + i``), and
-the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every ``make_demo_data`` seed of
-base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are not.
+Each episode runs the policy in closed loop (``rollout.run_episodes``, switching OFF, the deployed query stride) with
+``make_expert(seed=episode seed, noise=label_noise, view=view)`` asked at every step (``view="observable"`` labels
+with the expert that acts on what the frames show, as ``make_demo_data --view observable`` records it); the VPT
+recording writes the expert's label as the line's action (``sim.recorder``), and executes it instead of the policy's
+with probability ``expert_share`` per step (DAgger's beta; 0 = pure policy states). Events and t* come from the
+executed episode's counters, as for any recording, so ``build_shards.py`` reads the folder as it is. Seeds are train-
+split seeds (``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train seeds
+by another rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed + 1 +
+i``), and the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every ``make_demo_data``
+seed of base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are
+not.
 The folder is resumable: an episode is done once its
 ``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome and the share of steps
 that executed the label) is written at the end, and a rerun with other settings is refused.
@@ -52,7 +54,7 @@ def plan_dagger(tasks: list[str], episodes_per_task: int, seed: int) -> list[dic
 def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episodes_per_task: int, seed: int,
                   expert_share: float = 0.0, label_noise: float = 0.0, horizon: int | None = None, stride: int = 4,
                   batch_size: int = 8, greedy: bool = False, greedy_actions: bool = False,
-                  progress: bool = False) -> dict:
+                  view: str = "privileged", progress: bool = False) -> dict:
     """Record (or resume) the DAgger folder ``out``; returns its summary (also ``out/dagger.json``)."""
     from prismatic_cab.eval.exported.policy import EvalPolicy
     from prismatic_cab.sim.experts import make_expert
@@ -62,7 +64,7 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
     out = Path(out)
     settings = {"export": str(export), "tasks": list(tasks), "episodes_per_task": episodes_per_task, "seed": seed,
                 "expert_share": expert_share, "label_noise": label_noise, "horizon": horizon, "stride": stride,
-                "greedy": greedy, "greedy_actions": greedy_actions}
+                "greedy": greedy, "greedy_actions": greedy_actions, "view": view}
     plan = plan_dagger(tasks, episodes_per_task, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
@@ -77,7 +79,8 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
                 switching="off", stride=stride, greedy=greedy, greedy_actions=greedy_actions, seed=seed,
                 batch_size=batch_size,
                 expert_share=expert_share, progress=progress,
-                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise))
+                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise,
+                                                                view=view))
         episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]
         steps = sum(e["length"] for e in episodes)
         summary = {"settings": settings, "episodes": episodes,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 
@@ -214,6 +215,45 @@ def test_intended_labels_keep_the_noised_episode_and_replace_only_the_noises_act
     assert not any(d and not n for d, n in zip(differs, acted))           # only lines the noise acted on changed
     with pytest.raises(ValueError, match="labels: expected one of"):
         record_noisy_episode("mine:oak_log", 3, tmp_path, "x", noise=0.4, max_steps=5, labels="clean")
+
+
+def test_steady_labels_drop_the_motion_jitter_and_keep_the_episode(tmp_path):
+    """``labels="steady"`` (issue 18's flag): the same executed episode, every line's keys the executed ones, and
+    every line's camera the one the expert meant -- an observable expert's search turn is exactly ``SEARCH_TURN``
+    on the labels while the executed turns carry its N(0, 1.2)-degree jitter."""
+    from prismatic_cab.sim.demo_data import record_noisy_episode
+    from prismatic_cab.sim.experts.base import SEARCH_TURN
+
+    kw = dict(noise=0.0, max_steps=120, full_horizon=True, view="observable")
+    plain = record_noisy_episode("combat:cow", 6, tmp_path, "plain", **kw)   # seed 6: the cow starts out of view
+    steady = record_noisy_episode("combat:cow", 6, tmp_path, "steady", labels="steady", **kw)
+    a, b = read_jsonl(tmp_path / "plain.jsonl"), read_jsonl(tmp_path / "steady.jsonl")
+    assert plain["t_star"] == steady["t_star"] and [_state(x) for x in a] == [_state(x) for x in b]
+    assert (tmp_path / "plain.mp4").read_bytes() == (tmp_path / "steady.mp4").read_bytes()
+    executed, meant = jsonl_to_actions(a), jsonl_to_actions(b)
+    assert (executed.keys == meant.keys).all()
+    searches = np.abs(meant.camera[:, 1] - SEARCH_TURN) < 0.05   # the lines store float pixels
+    assert searches.sum() > 10 and (np.abs(executed.camera[searches, 1] - SEARCH_TURN) > 0.05).mean() > 0.8
+    # the hand loop: a steady label is the intended action with the jitter dropped; the rng stream is untouched
+    env = make_env("combat:cow", seed=6, render_size=(640, 360), max_steps=120, draw_cursor=False)
+    expert = make_expert(env, seed=6 + 7919, noise=0.0, view="observable")
+    for _ in range(40):
+        meant_now, action = expert.intended_action(steady=True), expert()
+        keys = [k for k in action if k != "camera"]
+        assert [meant_now[k] for k in keys] == [action[k] for k in keys]
+        env.step(action)
+    # a function of the state: in the crafting GUI, an expert whose rng is elsewhere means the same cursor move
+    env = make_env("craft:crafting_table", seed=2, render_size=(640, 360), max_steps=120, draw_cursor=False)
+    expert, moved = make_expert(env, seed=2, noise=0.0), 0
+    for _ in range(120):
+        other = copy.deepcopy(expert, memo={id(env): env})
+        other.rng.random(7)
+        mine, theirs = expert.intended_action(steady=True)["camera"], other.intended_action(steady=True)["camera"]
+        if env.gui is not None and mine.any() and theirs.any():
+            moved += 1
+            assert np.array_equal(mine, theirs)
+        env.step(expert())
+    assert moved > 5
 
 
 def test_an_observable_expert_acts_only_on_what_the_frames_show():

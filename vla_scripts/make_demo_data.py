@@ -7,7 +7,9 @@ Source: expert episodes of the embedded testbed (``prismatic_cab.sim``), recorde
 ``--noise eps`` adds the experts' behaviour noise (recoveries, hesitations; 0 = the noiseless expert).
 ``--full_horizon true`` records all 600 steps of every episode, as an evaluation bank does (issue 18's flag).
 ``--labels intended`` writes, on the lines where the noise acted, the expert's own action for that state instead of
-the executed one (DART-style behaviour-cloning targets; same episodes, same frames; issue 18's flag, off by default).
+the executed one (DART-style behaviour-cloning targets; same episodes, same frames; issue 18's flag, off by default);
+``--labels steady`` writes on every line the expert's intended action without its motion jitter (N(0, 1.2) degrees of
+yaw per turn, a random cursor gain): camera targets that are a function of the state.
 ``--view observable`` records an expert whose actions follow from what the frames show: it searches for a target
 out of view (a fixed turn) instead of turning straight to it, and holds attack on a mob in the crosshair instead of
 timing it by the unseen cooldown (issue 18's flag, off by default).

@@ -116,7 +116,8 @@ class DemoDataConfig:
     noise: float = 0.0                   # expert behaviour-noise level in [0, 1]; 0 = noiseless (as before)
     split: str = "train"                 # train | dev: which seed range (dev: held-out shards for the dev curves)
     full_horizon: bool = False           # record all 600 steps (the expert idles after success, as in a bank)
-    labels: str = "executed"             # executed | intended: a noised line holds what the expert meant (DART)
+    labels: str = "executed"             # executed | intended (a noised line holds what the expert meant, DART) |
+    #                                      steady (every line: what it meant, without its motion jitter)
     view: str = "privileged"             # privileged | observable: the expert acts only on what the frames show
 
     def __post_init__(self) -> None:
@@ -125,7 +126,7 @@ class DemoDataConfig:
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
         require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
         require(self.split in ("train", "dev"), "split", "one of ['train', 'dev']", self.split)
-        require(self.labels in ("executed", "intended"), "labels", "one of ['executed', 'intended']", self.labels)
+        require_choice(self.labels, "labels", ("executed", "intended", "steady"))
         require(self.view in ("privileged", "observable"), "view", "one of ['privileged', 'observable']", self.view)
 
 

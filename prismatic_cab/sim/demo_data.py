@@ -24,8 +24,9 @@ from prismatic_cab.sim.tasks import TASKS
 from prismatic_cab.util.io import atomic_write_json
 
 DEFAULT_DEMO_TASKS = ("mine:oak_log", "combat:cow", "craft:crafting_table", "smelt:iron_ingot")
-#: what a noised recording's lines hold: the executed actions (the default) or the expert's intended ones
-LABELS = ("executed", "intended")
+#: what a recording's lines hold: the executed actions (the default), the expert's intended ones where its noise
+#: acted, or on every line the intended action without the expert's motion jitter ("steady")
+LABELS = ("executed", "intended", "steady")
 
 
 def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, noise: float,
@@ -35,7 +36,10 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
 
     ``labels="intended"`` writes, on the lines where the noise acted, the expert's own action for that state
     (``Expert.intended_action``) instead of the one executed: the same episode, behaviour-cloning targets without the
-    noise (DART-style). A line's frame and state are the executed episode's either way."""
+    noise (DART-style). ``labels="steady"`` writes on every line the intended action with the motion jitter of its
+    turns and cursor moves dropped too (``intended_action(steady=True)``): camera targets that are a function of
+    the state, which the greedy mode of a behaviour-cloned camera head can follow. A line's frame and state are the
+    executed episode's either way."""
     if labels not in LABELS:
         raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
     env = make_env(task, seed=seed, render_size=(640, 360), max_steps=max_steps, draw_cursor=False)
@@ -43,9 +47,9 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
     recorder = EpisodeRecorder(env, out_dir, name)
     try:
         for _ in range(max_steps):
-            intended = expert.intended_action() if labels == "intended" else None
+            intended = expert.intended_action(steady=labels == "steady") if labels != "executed" else None
             action = expert()
-            label = intended if intended is not None and expert.noise.acted else None
+            label = intended if intended is not None and (labels == "steady" or expert.noise.acted) else None
             _, _, terminated, truncated, _ = recorder.step(action, label=label)
             if (expert.done and not full_horizon) or terminated or truncated:
                 break
@@ -59,7 +63,7 @@ def record_noisy_episode(task: str, seed: int, out_dir: str | Path, name: str, n
 
 def _job(args) -> dict:
     out, task, seed, name, noise, full_horizon, labels, view = args
-    if noise == 0:   # the noiseless expert: every action is the intended one
+    if noise == 0 and labels != "steady":   # the noiseless expert: every action is the intended one
         return record_episode(task, seed, out, name, full_horizon=full_horizon, view=view)
     return record_noisy_episode(task, seed, out, name, noise, full_horizon=full_horizon, labels=labels, view=view)
 

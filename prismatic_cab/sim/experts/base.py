@@ -51,6 +51,7 @@ class Expert:
             raise ValueError(f"view: expected one of {list(VIEWS)}, got {view!r}")
         self.env = env
         self.view = view
+        self.steady = False   # motion jitter drawn but not applied (``intended_action(steady=True)``'s labels)
         seed = seed if seed is not None else env._seed + 7919
         self.rng = np.random.default_rng(seed)
         self.noise = NoiseInjector(as_noise(noise), seed)
@@ -66,9 +67,19 @@ class Expert:
     # --- helpers ---------------------------------------------------------------------------------
     def _turn(self, a: dict, want_yaw_delta: float, want_pitch: float = 10.0) -> None:
         p = self.env.player
-        yaw = float(np.clip(want_yaw_delta + self.rng.normal(0, 1.2), -MAX_TURN, MAX_TURN))
-        pitch = float(np.clip((want_pitch - p.pitch) * 0.3 + self.rng.normal(0, 0.6), -MAX_TURN, MAX_TURN))
+        # steady: the jitter is drawn and dropped, so the rng stream (and every later choice) is the executed one's
+        yaw = float(np.clip(want_yaw_delta + self._jitter(1.2), -MAX_TURN, MAX_TURN))
+        pitch = float(np.clip((want_pitch - p.pitch) * 0.3 + self._jitter(0.6), -MAX_TURN, MAX_TURN))
         a["camera"] = np.array([pitch, yaw])
+
+    def _gain(self) -> float:
+        """The cursor's per-step share of the way to go: uniform in [0.3, 0.7], its mean 0.5 when ``steady``."""
+        gain = self.rng.uniform(0.3, 0.7)
+        return 0.5 if self.steady else gain
+
+    def _jitter(self, sd: float) -> float:
+        noise = self.rng.normal(0, sd)
+        return 0.0 if self.steady else noise
 
     def in_view(self, tx: float, tz: float) -> bool:
         """Whether (tx, tz) lies within the field of view (by angle; what a player could see of it)."""
@@ -138,23 +149,24 @@ class Expert:
             return True
         if self.rng.random() < 0.15:  # reading the screen
             return False
-        dx = float(np.clip((cx - x) * 0.15 * self.rng.uniform(0.3, 0.7) + self.rng.normal(0, 0.4), -MAX_CURSOR,
-                           MAX_CURSOR))
-        dy = float(np.clip((cy - y) * 0.15 * self.rng.uniform(0.3, 0.7) + self.rng.normal(0, 0.4), -MAX_CURSOR,
-                           MAX_CURSOR))
+        dx = float(np.clip((cx - x) * 0.15 * self._gain() + self._jitter(0.4), -MAX_CURSOR, MAX_CURSOR))
+        dy = float(np.clip((cy - y) * 0.15 * self._gain() + self._jitter(0.4), -MAX_CURSOR, MAX_CURSOR))
         a["camera"] = np.array([dy, dx])
         return False
 
     # --- policy ----------------------------------------------------------------------------------
-    def intended_action(self) -> dict:
+    def intended_action(self, steady: bool = False) -> dict:
         """The action this expert would send now with its noise off, leaving its own state untouched.
 
         Why: a noised expert's recording can be labelled with what the expert meant rather than what its noise sent
         (DART-style labels, ``record_noisy_episode(labels="intended")``); a copy computes it (the env shared, not
         copied; the skills only read it), so the executed episode stays the one the plain recording holds.
+        ``steady`` also drops the motion jitter of its turns and cursor moves (N(0, 1.2) degrees of yaw every step,
+        a random cursor gain): the camera it meant, a function of the state (``labels="steady"``).
         """
         shadow = copy.deepcopy(self, memo={id(self.env): self.env})
         shadow.noise = NoiseInjector(as_noise(0.0), 0)
+        shadow.steady = steady
         return shadow()
 
     def __call__(self, obs=None, info=None) -> dict:

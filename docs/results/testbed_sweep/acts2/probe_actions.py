@@ -55,6 +55,10 @@ with torch.no_grad():
                 my = deg[int(mp[j].sum(0).argmax())]
                 ey = float(mp[j].sum(0) @ deg)
                 st["yaw_sign_joint"].append(np.sign(jy) == np.sign(yaw))
+                when = "early" if int(ds.examples[int(i)][1]) < 4 else "later"   # the stack is padded at t < 3
+                st[f"yaw_sign_joint_{when}"].append(np.sign(jy) == np.sign(yaw))
+                if abs(yaw - 8.0) < 3.5:   # a search turn (SEARCH_TURN 8 + jitter)
+                    st[f"search_turn_sign_joint_{when}"].append(jy > 0)
                 st["yaw_sign_marginal"].append(np.sign(my) == np.sign(yaw))
                 st["yaw_sign_mean"].append(np.sign(ey) == np.sign(yaw))
                 st["yaw_label_positive"].append(yaw > 0)

@@ -79,7 +79,7 @@ class RecordDaggerConfig:
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(bool(self.export), "export", "an export folder", self.export)
-        require(self.view in ("privileged", "observable"), "view", "one of ['privileged', 'observable']", self.view)
+        require_choice(self.view, "view", ("privileged", "observable"))
         require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.seed >= 0, "seed", "an integer >= 0", self.seed)

@@ -11,15 +11,14 @@ Each episode runs the policy in closed loop (``rollout.run_episodes``, switching
 with the expert that acts on what the frames show, as ``make_demo_data --view observable`` records it); the VPT
 recording writes the expert's label as the line's action (``sim.recorder``), and executes it instead of the policy's
 with probability ``expert_share`` per step (DAgger's beta; 0 = pure policy states). Events and t* come from the
-executed episode's counters, as for any recording, so ``build_shards.py`` reads the folder as it is. Seeds are train-
-split seeds (``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train seeds
-by another rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed + 1 +
-i``), and the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every ``make_demo_data``
-seed of base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task); small bases are
-not.
-The folder is resumable: an episode is done once its
-``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome and the share of steps
-that executed the label) is written at the end, and a rerun with other settings is refused.
+executed episode's counters, as for any recording, so ``build_shards.py`` reads the folder as it is. Seeds are
+train-split seeds (``sim.seeds``: ``base * 100000 + i``) with their own base seed; ``make_demo_data`` draws its train
+seeds by another rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed +
+1 + i``), and the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every
+``make_demo_data`` seed of base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task);
+small bases are not. The folder is resumable: an episode is done once its ``<recording>.episode.json`` sidecar exists;
+``dagger.json`` (settings, per-episode outcome and the share of steps that executed the label) is written at the end,
+and a rerun with other settings is refused.
 """
 
 from __future__ import annotations
@@ -79,8 +78,7 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
                 switching="off", stride=stride, greedy=greedy, greedy_actions=greedy_actions, seed=seed,
                 batch_size=batch_size,
                 expert_share=expert_share, progress=progress,
-                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise,
-                                                                view=view))
+                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise, view=view))
         episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]
         steps = sum(e["length"] for e in episodes)
         summary = {"settings": settings, "episodes": episodes,

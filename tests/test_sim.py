@@ -217,6 +217,15 @@ def test_intended_labels_keep_the_noised_episode_and_replace_only_the_noises_act
         record_noisy_episode("mine:oak_log", 3, tmp_path, "x", noise=0.4, max_steps=5, labels="clean")
 
 
+def test_the_configs_accept_exactly_the_simulators_views_and_labels():
+    """The CLI configs check choices without importing the simulator; their tuples must be the simulator's."""
+    from prismatic_cab.conf.scripts import EXPERT_VIEWS, RECORDING_LABELS
+    from prismatic_cab.sim.demo_data import LABELS
+    from prismatic_cab.sim.experts.base import VIEWS
+
+    assert EXPERT_VIEWS == VIEWS and RECORDING_LABELS == LABELS
+
+
 def test_steady_labels_drop_the_motion_jitter_and_keep_the_episode(tmp_path):
     """``labels="steady"`` (issue 18's flag): the same executed episode, every line's keys the executed ones, and
     every line's camera the one the expert meant -- an observable expert's search turn is exactly ``SEARCH_TURN``

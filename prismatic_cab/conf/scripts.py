@@ -14,6 +14,11 @@ from prismatic_cab.conf.experiment import ExperimentConfig
 from prismatic_cab.conf.training import TrainConfig
 from prismatic_cab.conf.validation import require, require_choice
 
+#: the scripted expert's views (``sim.experts.base.VIEWS``) and what a recording's lines hold
+#: (``sim.demo_data.LABELS``), checked here without importing the simulator (a test keeps them equal)
+EXPERT_VIEWS = ("privileged", "observable")
+RECORDING_LABELS = ("executed", "intended", "steady")
+
 
 @dataclass
 class StudyCliConfig:
@@ -79,7 +84,7 @@ class RecordDaggerConfig:
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(bool(self.export), "export", "an export folder", self.export)
-        require_choice(self.view, "view", ("privileged", "observable"))
+        require_choice(self.view, "view", EXPERT_VIEWS)
         require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.seed >= 0, "seed", "an integer >= 0", self.seed)
@@ -126,8 +131,8 @@ class DemoDataConfig:
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
         require(0.0 <= self.noise <= 1.0, "noise", "a behaviour-noise level in [0, 1]", self.noise)
         require(self.split in ("train", "dev"), "split", "one of ['train', 'dev']", self.split)
-        require_choice(self.labels, "labels", ("executed", "intended", "steady"))
-        require(self.view in ("privileged", "observable"), "view", "one of ['privileged', 'observable']", self.view)
+        require_choice(self.labels, "labels", RECORDING_LABELS)
+        require_choice(self.view, "view", EXPERT_VIEWS)
 
 
 # --- vla_scripts/plot_metrics.py ----------------------------------------------------------------------------------

@@ -261,6 +261,39 @@ def test_window_repeat_lists_in_window_examples_r_times_and_nothing_else(shards)
         dataset(shards, window_repeat=0)
 
 
+def test_rare_button_repeat_lists_rare_first_keys_b_times_times_the_window_repeat(shards):
+    """data.rare_button_repeat (issue 18's rare-key flag): an example whose first button label has a share below
+    rare_button_share among its task's examples is listed b times, multiplied with window_repeat; 1 is the plain."""
+    vocab, plain = BPTVocab(20), dataset(shards)
+    first = {(int(s), int(t)): int(plain.action_targets(i)[0][0]) for i, (s, t) in enumerate(plain.examples)}
+    ids, counts = np.unique(list(first.values()), return_counts=True)
+    for share in (0.05, 0.1):
+        rare = {int(b) for b, n in zip(ids, counts) if n < share * len(first)}
+        assert 0 < len(rare) < len(ids)
+        listed = {}
+        for s, t in dataset(shards, rare_button_repeat=4, rare_button_share=share, window_repeat=3).examples:
+            listed[(int(s), int(t))] = listed.get((int(s), int(t)), 0) + 1
+        assert set(listed) == set(first)
+        for (s, t), n in listed.items():
+            in_window = vocab.label(t - plain.segments[s]["meta"]["t_star"]) != vocab.ow_id
+            assert n == (4 if first[(s, t)] in rare else 1) * (3 if in_window else 1), (s, t, share)
+    # shares are per task: split the segments between two tasks and the rare classes follow each task's own counts
+    split = dataset(shards)
+    for seg in split.segments[:3]:
+        seg["meta"] = {**seg["meta"], "task": "craft:crafting_table"}
+    steps = [split.examples[split.examples[:, 0] == s, 1] for s in range(len(split.segments))]
+    by_task = {}
+    for s, (seg, ts) in enumerate(zip(split.segments, steps)):
+        by_task.setdefault(seg["meta"]["task"], []).extend(first[(s, int(t))] for t in ts)
+    for s, (seg, ts, rare) in enumerate(zip(split.segments, steps, split._rare_first_buttons(steps, 0.1))):
+        labels = by_task[seg["meta"]["task"]]
+        expected = [labels.count(first[(s, int(t))]) < 0.1 * len(labels) for t in ts]
+        assert rare.tolist() == expected, s
+    for bad in (dict(rare_button_repeat=0), dict(rare_button_repeat=2, rare_button_share=1.0)):
+        with pytest.raises(ValueError, match="data.rare_button"):
+            dataset(shards, **bad)
+
+
 def test_action_targets_are_the_examples_own_targets_without_decoding_frames(shards):
     ds = dataset(shards)
     for i in (0, len(ds) // 2, len(ds) - 1):

@@ -68,6 +68,11 @@ class DataConfig:
     # lies in its event's BPT window (|t - t*| < K: a label other than OW at position 0) is listed this many times,
     # so an epoch draws in-window steps this much more often (never applied to the dev pass)
     window_repeat: int = 1
+    # issue 18's rare-key flag (1 = off): every training example whose first button label is a rare class of its
+    # task (fewer than rare_button_share of that task's examples: craft's once-per-episode inventory key) is listed
+    # this many times, multiplied with window_repeat (never applied to the dev pass)
+    rare_button_repeat: int = 1
+    rare_button_share: float = 0.05
 
     def __post_init__(self) -> None:
         require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)
@@ -76,3 +81,7 @@ class DataConfig:
         require(self.num_workers >= 0, "data.num_workers", "an integer >= 0", self.num_workers)
         require(isinstance(self.window_repeat, int) and not isinstance(self.window_repeat, bool)
                 and self.window_repeat >= 1, "data.window_repeat", "an integer >= 1", self.window_repeat)
+        require(isinstance(self.rare_button_repeat, int) and not isinstance(self.rare_button_repeat, bool)
+                and self.rare_button_repeat >= 1, "data.rare_button_repeat", "an integer >= 1", self.rare_button_repeat)
+        require(0.0 < self.rare_button_share < 1.0, "data.rare_button_share", "a share in (0, 1)",
+                self.rare_button_share)

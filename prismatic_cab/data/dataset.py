@@ -10,8 +10,11 @@ is exact. The crop was cut at build time around the clean t*, so the jittered t*
 stored segment [start, stop - 1]; the decision steps (which examples exist) are not moved. A "no event"
 segment (t* null: ``crop.negatives_per_recording``) labels every step d = ``NO_EVENT`` (never jittered). With
 ``window_repeat`` r > 1 (issue 18's class-balance flag) every example whose decision step lies in its event's
-BPT window (|t - t*| < K, clean t*) is listed r times, so the seeded epoch permutation draws it r times as often;
-the list is a function of the shards alone, so resume stays exact. Reads
+BPT window (|t - t*| < K, clean t*) is listed r times, so the seeded epoch permutation draws it r times as often.
+With ``rare_button_repeat`` b > 1 (issue 18's rare-key flag) every example whose first button label is a rare class
+of its task (a share below ``rare_button_share`` of that task's examples: the once-per-episode inventory key, a single
+``use``) is listed b times, on top of (multiplied with) the window repeat. Both lists are functions of the shards
+alone, so resume stays exact. Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -51,11 +54,16 @@ def load_manifest(root: str | Path) -> dict:
 class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
-                 drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1) -> None:
+                 drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
+                 rare_button_repeat: int = 1, rare_button_share: float = 0.05) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
             raise ValueError(f"data.window_repeat: expected an integer >= 1, got {window_repeat!r}")
+        if not isinstance(rare_button_repeat, int) or rare_button_repeat < 1:
+            raise ValueError(f"data.rare_button_repeat: expected an integer >= 1, got {rare_button_repeat!r}")
+        if not 0.0 < rare_button_share < 1.0:
+            raise ValueError(f"data.rare_button_share: expected a share in (0, 1), got {rare_button_share!r}")
         self.t_star_jitter = t_star_jitter
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
@@ -70,20 +78,45 @@ class CropDataset(torch.utils.data.Dataset):
             for sample in index["samples"]:
                 if split == "all" or sample["meta"]["split"] == split:
                     self.segments.append({"shard": shard["name"], **sample})
-        rows = []
-        for s, seg in enumerate(self.segments):
+        self._files: dict[str, object] = {}
+        self._tables: dict[int, np.ndarray] = {}
+        self._pid = os.getpid()
+        steps = []
+        for seg in self.segments:
             m = seg["meta"]
             ts = np.arange(m["decision_lo"], m["decision_hi"] + 1)
             if drop_null_actions and m["null_decisions"]:
                 ts = ts[~np.isin(ts, m["null_decisions"])]
-            if window_repeat > 1 and m["t_star"] is not None:
-                in_window = np.abs(ts - int(m["t_star"])) < bpt_window
-                ts = np.sort(np.concatenate([ts] + [ts[in_window]] * (window_repeat - 1)), kind="stable")
-            rows.append(np.stack([np.full_like(ts, s), ts], 1))
+            steps.append(ts)
+        repeats = [np.ones(len(ts), dtype=np.int64) for ts in steps]
+        if window_repeat > 1:
+            for ts, rep, seg in zip(steps, repeats, self.segments):
+                if seg["meta"]["t_star"] is not None:
+                    rep[np.abs(ts - int(seg["meta"]["t_star"])) < bpt_window] *= window_repeat
+        if rare_button_repeat > 1:
+            for rep, rare in zip(repeats, self._rare_first_buttons(steps, rare_button_share)):
+                rep[rare] *= rare_button_repeat
+        rows = [np.stack([np.full_like(ts, s), ts], 1).repeat(rep, axis=0)
+                for s, (ts, rep) in enumerate(zip(steps, repeats))]
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
-        self._files: dict[str, object] = {}
-        self._tables: dict[int, np.ndarray] = {}
-        self._pid = os.getpid()
+
+    def _rare_first_buttons(self, steps: list[np.ndarray], share: float) -> list[np.ndarray]:
+        """Per segment, which of its decision steps ``steps`` have a first button label whose share among the
+        decision steps of the segment's task is below ``share``."""
+        firsts = [self._actions(s, seg)[ts - seg["meta"]["start"], 0]
+                  for s, (seg, ts) in enumerate(zip(self.segments, steps))]
+        counts: dict[str, dict[int, int]] = {}
+        for seg, ids in zip(self.segments, firsts):
+            task = counts.setdefault(seg["meta"]["task"], {})
+            for button, n in zip(*np.unique(ids, return_counts=True)):
+                task[int(button)] = task.get(int(button), 0) + int(n)
+        out = []
+        for seg, ids in zip(self.segments, firsts):
+            task = counts[seg["meta"]["task"]]
+            total = sum(task.values())
+            rare = {button for button, n in task.items() if n < share * total}
+            out.append(np.isin(ids, list(rare)))
+        return out
 
     def __len__(self) -> int:
         return len(self.examples)
@@ -113,7 +146,14 @@ class CropDataset(torch.utils.data.Dataset):
         if table is None:
             if len(self._tables) >= 256:
                 self._tables.pop(next(iter(self._tables)))
-            table = self._tables[s] = load_npy(self._read(seg, "actions.npy"))
+            try:
+                table = load_npy(self._read(seg, "actions.npy"))
+            except ShardError:
+                raise
+            except Exception as err:  # numpy decoding errors
+                raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: actions.npy: corrupt data "
+                                 f"({err})") from err
+            self._tables[s] = table
         return table
 
     def action_targets(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -121,13 +161,7 @@ class CropDataset(torch.utils.data.Dataset):
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
         meta = seg["meta"]
-        try:
-            table = self._actions(s, seg)
-        except ShardError:
-            raise
-        except Exception as err:  # numpy decoding errors
-            raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: actions.npy: corrupt data "
-                             f"({err})") from err
+        table = self._actions(s, seg)
         steps = t + np.arange(self.chunk_len)
         valid = steps < meta["stop"]
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]

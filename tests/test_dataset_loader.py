@@ -294,6 +294,29 @@ def test_rare_button_repeat_lists_rare_first_keys_b_times_times_the_window_repea
             dataset(shards, **bad)
 
 
+def test_history_dropout_shows_the_current_frame_in_every_slot_and_keeps_the_labels(shards):
+    """data.history_dropout (issue 18's copycat flag): a seeded share of the examples shows frame t in all F slots,
+    the others their plain stack; labels never change and the draw is a function of (seed, index)."""
+    plain, dropped = dataset(shards), dataset(shards, history_dropout=0.5)
+    inside = [i for i, (s, t) in enumerate(plain.examples) if t >= plain.segments[s]["meta"]["start"] + 3][:40]
+    hits = 0
+    for i in inside:
+        a, b = plain[i], dropped[i]
+        assert not all(np.array_equal(a["frames"][0], f) for f in a["frames"][1:])  # a plain stack moves
+        for key in ("button_ids", "mouse_ids", "bpt_ids", "event_offset", "step_mask"):
+            assert np.array_equal(a[key], b[key]), key
+        if dropped.drops_history(i):
+            hits += 1
+            assert all(np.array_equal(f, a["frames"][-1]) for f in b["frames"])
+        else:
+            assert np.array_equal(a["frames"], b["frames"])
+    assert 10 < hits < 30
+    assert [dataset(shards, history_dropout=0.5).drops_history(i) for i in inside] == \
+        [dropped.drops_history(i) for i in inside]
+    with pytest.raises(ValueError, match="data.history_dropout"):
+        dataset(shards, history_dropout=1.0)
+
+
 def test_action_targets_are_the_examples_own_targets_without_decoding_frames(shards):
     ds = dataset(shards)
     for i in (0, len(ds) // 2, len(ds) - 1):

@@ -14,7 +14,9 @@ BPT window (|t - t*| < K, clean t*) is listed r times, so the seeded epoch permu
 With ``rare_button_repeat`` b > 1 (issue 18's rare-key flag) every example whose first button label is a rare class
 of its task (a share below ``rare_button_share`` of that task's examples: the once-per-episode inventory key, a single
 ``use``) is listed b times, on top of (multiplied with) the window repeat. Both lists are functions of the shards
-alone, so resume stays exact. Reads
+alone, so resume stays exact. With ``history_dropout`` p > 0 (issue 18's copycat flag) example i shows, with
+probability p drawn from (seed, i) alone, frame t in all F slots: a stack without motion, so the action cannot be
+copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -37,6 +39,7 @@ from prismatic_cab.models.text import TextTokenizer
 from prismatic_cab.util.cli import RankLocalError
 
 _JITTER_STREAM = 0x7157  # keeps the jitter draws apart from any other (seed, index)-keyed draw
+_HISTORY_STREAM = 0x4D15  # and the history-dropout draws
 
 
 class ShardError(RankLocalError):
@@ -55,7 +58,7 @@ class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
-                 rare_button_repeat: int = 1, rare_button_share: float = 0.05) -> None:
+                 rare_button_repeat: int = 1, rare_button_share: float = 0.05, history_dropout: float = 0.0) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
@@ -64,7 +67,9 @@ class CropDataset(torch.utils.data.Dataset):
             raise ValueError(f"data.rare_button_repeat: expected an integer >= 1, got {rare_button_repeat!r}")
         if not 0.0 < rare_button_share < 1.0:
             raise ValueError(f"data.rare_button_share: expected a share in (0, 1), got {rare_button_share!r}")
-        self.t_star_jitter = t_star_jitter
+        if not 0.0 <= history_dropout < 1.0:
+            raise ValueError(f"data.history_dropout: expected a probability in [0, 1), got {history_dropout!r}")
+        self.t_star_jitter, self.history_dropout = t_star_jitter, history_dropout
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
         if manifest["build"]["frame_size"] != frame_size:
@@ -183,6 +188,10 @@ class CropDataset(torch.utils.data.Dataset):
         eps = int(np.random.default_rng([self.seed, int(index), _JITTER_STREAM]).integers(-a, a + 1))
         return min(max(t_star + eps, int(meta["start"])), int(meta["stop"]) - 1)
 
+    def drops_history(self, index: int) -> bool:
+        """Whether example ``index`` shows frame t in every slot (``history_dropout``; a draw from (seed, index))."""
+        return bool(np.random.default_rng([self.seed, int(index), _HISTORY_STREAM]).random() < self.history_dropout)
+
     def __getitem__(self, index: int) -> dict:
         s, t = (int(x) for x in self.examples[index])
         seg = self.segments[s]
@@ -190,6 +199,8 @@ class CropDataset(torch.utils.data.Dataset):
         try:
             offsets = meta["frame_offsets"]
             lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
+            if self.history_dropout and self.drops_history(index):
+                lines = [t] * self.num_frames
             frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],
                                                       offsets[i - meta["start"] + 1])) for i in lines])
         except ShardError:

@@ -294,6 +294,27 @@ def test_rare_button_repeat_lists_rare_first_keys_b_times_times_the_window_repea
             dataset(shards, **bad)
 
 
+def test_change_repeat_lists_button_changes_and_recording_starts_c_times(shards):
+    """data.change_repeat (issue 18's keyframe flag): an example whose first button label differs from the previous
+    line's label, or whose decision step is line 0 of its recording, is listed c times (times window_repeat)."""
+    vocab, plain = BPTVocab(20), dataset(shards)
+    listed = {}
+    for s, t in dataset(shards, change_repeat=5, window_repeat=2).examples:
+        listed[(int(s), int(t))] = listed.get((int(s), int(t)), 0) + 1
+    assert set(listed) == {(int(s), int(t)) for s, t in plain.examples}
+    changes = starts = 0
+    for (s, t), n in listed.items():
+        meta = plain.segments[s]["meta"]
+        table = load_npy(plain._read(plain.segments[s], "actions.npy"))
+        change = t == 0 or table[t - meta["start"], 0] != table[t - 1 - meta["start"], 0]
+        changes, starts = changes + change, starts + (t == 0)
+        in_window = vocab.label(t - meta["t_star"]) != vocab.ow_id
+        assert n == (5 if change else 1) * (2 if in_window else 1), (s, t)
+    assert 0 < starts < changes < len(listed)
+    with pytest.raises(ValueError, match="data.change_repeat"):
+        dataset(shards, change_repeat=0)
+
+
 def test_history_dropout_shows_the_current_frame_in_every_slot_and_keeps_the_labels(shards):
     """data.history_dropout (issue 18's copycat flag): a seeded share of the examples shows frame t in all F slots,
     the others their plain stack; labels never change and the draw is a function of (seed, index)."""

@@ -73,6 +73,9 @@ class DataConfig:
     # this many times, multiplied with window_repeat (never applied to the dev pass)
     rare_button_repeat: int = 1
     rare_button_share: float = 0.05
+    # issue 18's keyframe flag (1 = off): every training example whose first button label differs from the previous
+    # line's, or that starts its recording, is listed this many times (multiplied with the other repeats; never on dev)
+    change_repeat: int = 1
     # issue 18's copycat flag (0 = off): each training example shows, with this probability, its current frame in all
     # F slots, so the action cannot be copied from the motion of the earlier frames (never applied to the dev pass)
     history_dropout: float = 0.0
@@ -86,6 +89,8 @@ class DataConfig:
                 and self.window_repeat >= 1, "data.window_repeat", "an integer >= 1", self.window_repeat)
         require(isinstance(self.rare_button_repeat, int) and not isinstance(self.rare_button_repeat, bool)
                 and self.rare_button_repeat >= 1, "data.rare_button_repeat", "an integer >= 1", self.rare_button_repeat)
+        require(isinstance(self.change_repeat, int) and not isinstance(self.change_repeat, bool)
+                and self.change_repeat >= 1, "data.change_repeat", "an integer >= 1", self.change_repeat)
         require(0.0 <= self.history_dropout < 1.0, "data.history_dropout", "a probability in [0, 1)",
                 self.history_dropout)
         require(0.0 < self.rare_button_share < 1.0, "data.rare_button_share", "a share in (0, 1)",

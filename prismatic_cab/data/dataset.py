@@ -13,7 +13,10 @@ segment (t* null: ``crop.negatives_per_recording``) labels every step d = ``NO_E
 BPT window (|t - t*| < K, clean t*) is listed r times, so the seeded epoch permutation draws it r times as often.
 With ``rare_button_repeat`` b > 1 (issue 18's rare-key flag) every example whose first button label is a rare class
 of its task (a share below ``rare_button_share`` of that task's examples: the once-per-episode inventory key, a single
-``use``) is listed b times, on top of (multiplied with) the window repeat. Both lists are functions of the shards
+``use``) is listed b times; with ``change_repeat`` c > 1 (issue 18's keyframe flag, after Wen et al. 2021's
+keyframe-focused imitation) every example whose first button label differs from its previous line's, or that
+starts its recording (t = 0: the step where craft opens its inventory), is listed c times -- the decisions a policy
+that copies its last action gets wrong. The repeats multiply. Both lists are functions of the shards
 alone, so resume stays exact. With ``history_dropout`` p > 0 (issue 18's copycat flag) example i shows, with
 probability p drawn from (seed, i) alone, frame t in all F slots: a stack without motion, so the action cannot be
 copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). Reads
@@ -58,13 +61,16 @@ class CropDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, split: str, tokenizer: TextTokenizer, num_frames: int, chunk_len: int,
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
-                 rare_button_repeat: int = 1, rare_button_share: float = 0.05, history_dropout: float = 0.0) -> None:
+                 rare_button_repeat: int = 1, rare_button_share: float = 0.05, change_repeat: int = 1,
+                 history_dropout: float = 0.0) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
             raise ValueError(f"data.window_repeat: expected an integer >= 1, got {window_repeat!r}")
         if not isinstance(rare_button_repeat, int) or rare_button_repeat < 1:
             raise ValueError(f"data.rare_button_repeat: expected an integer >= 1, got {rare_button_repeat!r}")
+        if not isinstance(change_repeat, int) or change_repeat < 1:
+            raise ValueError(f"data.change_repeat: expected an integer >= 1, got {change_repeat!r}")
         if not 0.0 < rare_button_share < 1.0:
             raise ValueError(f"data.rare_button_share: expected a share in (0, 1), got {rare_button_share!r}")
         if not 0.0 <= history_dropout < 1.0:
@@ -101,15 +107,28 @@ class CropDataset(torch.utils.data.Dataset):
         if rare_button_repeat > 1:
             for rep, rare in zip(repeats, self._rare_first_buttons(steps, rare_button_share)):
                 rep[rare] *= rare_button_repeat
+        if change_repeat > 1:
+            for rep, change in zip(repeats, self._button_changes(steps)):
+                rep[change] *= change_repeat
         rows = [np.stack([np.full_like(ts, s), ts], 1).repeat(rep, axis=0)
                 for s, (ts, rep) in enumerate(zip(steps, repeats))]
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
 
+    def _first_buttons(self, steps: list[np.ndarray], lag: int = 0) -> list[np.ndarray]:
+        """Per segment, the button label of line t - ``lag`` for each of its decision steps t (clipped to the
+        segment's first stored line)."""
+        return [self._actions(s, seg)[np.maximum(ts - lag, seg["meta"]["start"]) - seg["meta"]["start"], 0]
+                for s, (seg, ts) in enumerate(zip(self.segments, steps))]
+
+    def _button_changes(self, steps: list[np.ndarray]) -> list[np.ndarray]:
+        """Per segment, which decision steps change the button label from the previous line, or start the recording."""
+        return [(now != before) | (ts == 0)
+                for ts, now, before in zip(steps, self._first_buttons(steps), self._first_buttons(steps, lag=1))]
+
     def _rare_first_buttons(self, steps: list[np.ndarray], share: float) -> list[np.ndarray]:
         """Per segment, which of its decision steps ``steps`` have a first button label whose share among the
         decision steps of the segment's task is below ``share``."""
-        firsts = [self._actions(s, seg)[ts - seg["meta"]["start"], 0]
-                  for s, (seg, ts) in enumerate(zip(self.segments, steps))]
+        firsts = self._first_buttons(steps)
         counts: dict[str, dict[int, int]] = {}
         for seg, ids in zip(self.segments, firsts):
             task = counts.setdefault(seg["meta"]["task"], {})

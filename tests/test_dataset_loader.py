@@ -315,6 +315,21 @@ def test_change_repeat_lists_button_changes_and_recording_starts_c_times(shards)
         dataset(shards, change_repeat=0)
 
 
+def test_post_event_actions_false_masks_the_action_targets_after_t_star_only(shards):
+    """data.post_event_actions (issue 18's flag): true (the default) trains every valid step's actions; false masks
+    the steps after t* (d > 0) and nothing else."""
+    plain, until = dataset(shards), dataset(shards, post_event_actions=False)
+    masked = 0
+    for i in range(0, len(plain), 3):
+        a, b = plain[i], until[i]
+        assert np.array_equal(a["action_mask"], a["step_mask"])
+        assert np.array_equal(b["action_mask"], a["step_mask"] & (a["event_offset"] <= 0))
+        masked += int((a["step_mask"] & ~b["action_mask"]).sum())
+        for key in ("button_ids", "mouse_ids", "bpt_ids", "event_offset", "step_mask"):
+            assert np.array_equal(a[key], b[key]), key
+    assert masked > 0
+
+
 def test_history_dropout_shows_the_current_frame_in_every_slot_and_keeps_the_labels(shards):
     """data.history_dropout (issue 18's copycat flag): a seeded share of the examples shows frame t in all F slots,
     the others their plain stack; labels never change and the draw is a function of (seed, index)."""

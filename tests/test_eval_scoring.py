@@ -68,7 +68,7 @@ def test_greedy_predict_feeds_the_argmax_of_its_posterior(exports):
     n, c = argmax.shape
     forced = PolicyBatch(frames=frames, text_ids=ids, text_mask=mask, bpt_ids=argmax, button_ids=pred.button_ids,
                          mouse_ids=pred.mouse_ids, event_offset=torch.full((n, c), NO_EVENT, dtype=torch.long),
-                         step_mask=torch.ones(n, c, dtype=torch.bool))
+                         step_mask=torch.ones(n, c, dtype=torch.bool), action_mask=torch.ones(n, c, dtype=torch.bool))
     with torch.no_grad():
         full = policy.policy(forced)
     torch.testing.assert_close(pred.button_logits, full.button_logits, atol=2e-5, rtol=1e-5)

@@ -59,6 +59,21 @@ def test_how_on_actions_are_conditioned_on_bpt(policies):
     assert torch.equal(a.completion[:, 0], b.completion[:, 0])  # p_0 is computed before any BPT input
 
 
+def test_action_mask_drops_only_the_action_targets_it_masks(policies):
+    """data.post_event_actions false masks action targets (action_mask) while the completion targets stay."""
+    policy = policies["how-on"]
+    batch = make_batch(policy.cfg)
+    acts = batch.action_mask.clone()
+    acts[:, 2:] = False  # e.g. the steps after t*
+    masked = replace(batch, action_mask=acts)
+    scrambled = perturb_actions_from(masked, 2)
+    a, b, full = (policy.loss(policy(x), x) for x in (masked, scrambled, batch))
+    assert int(a.counts["button"]) == int(a.counts["mouse"]) == 2 * batch.batch_size
+    assert int(a.counts["bpt"]) == int(full.counts["bpt"]) == batch.step_mask.numel()
+    assert torch.equal(a.sums["button"], b.sums["button"]) and torch.equal(a.sums["mouse"], b.sums["mouse"])
+    assert float(policy.target_count(masked)) == float(a.total_count())
+
+
 @pytest.mark.parametrize("name", ["binary", "hazard", "progress", "signed-distance"])
 def test_baseline_actions_are_never_conditioned_on_completion(policies, name):
     policy = policies[name]
@@ -138,7 +153,8 @@ def test_text_padding_does_not_change_outputs(policies):
     batch = make_batch(policy.cfg, batch_size=2, instructions=("Mine a log.", "Smelt an iron ingot, then stop."))
     assert not batch.text_mask.all()  # sample 0 is padded
     single = replace(batch, **{k: getattr(batch, k)[:1] for k in
-                               ("frames", "bpt_ids", "button_ids", "mouse_ids", "event_offset", "step_mask")},
+                               ("frames", "bpt_ids", "button_ids", "mouse_ids", "event_offset", "step_mask",
+                                "action_mask")},
                      text_ids=batch.text_ids[:1, : int(batch.text_mask[0].sum())],
                      text_mask=batch.text_mask[:1, : int(batch.text_mask[0].sum())])
     with torch.no_grad():

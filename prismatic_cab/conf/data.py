@@ -79,6 +79,9 @@ class DataConfig:
     # issue 18's copycat flag (0 = off): each training example shows, with this probability, its current frame in all
     # F slots, so the action cannot be copied from the motion of the earlier frames (never applied to the dev pass)
     history_dropout: float = 0.0
+    # issue 18's flag (true = the paper's design): false masks the action targets of steps after t* (the completion
+    # head still trains on them), so the policy does not learn the expert's after-completion wandering
+    post_event_actions: bool = True
 
     def __post_init__(self) -> None:
         require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)

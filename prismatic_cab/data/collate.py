@@ -19,4 +19,4 @@ class Collator:
         return PolicyBatch(frames=stack("frames", torch.uint8), text_ids=text_ids, text_mask=text_mask,
                            bpt_ids=stack("bpt_ids", torch.long), button_ids=stack("button_ids", torch.long),
                            mouse_ids=stack("mouse_ids", torch.long), event_offset=stack("event_offset", torch.long),
-                           step_mask=stack("step_mask", torch.bool))
+                           step_mask=stack("step_mask", torch.bool), action_mask=stack("action_mask", torch.bool))

@@ -19,7 +19,10 @@ starts its recording (t = 0: the step where craft opens its inventory), is liste
 that copies its last action gets wrong. The repeats multiply. Both lists are functions of the shards
 alone, so resume stays exact. With ``history_dropout`` p > 0 (issue 18's copycat flag) example i shows, with
 probability p drawn from (seed, i) alone, frame t in all F slots: a stack without motion, so the action cannot be
-copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). Reads
+copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). With
+``post_event_actions`` false (issue 18's flag) the action targets of steps after the (label) t* are masked out
+(``action_mask``): those steps still train the completion head, but the policy is not taught the expert's
+after-completion wandering, which for craft looks like its first step under the same instruction. Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -62,7 +65,7 @@ class CropDataset(torch.utils.data.Dataset):
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
                  rare_button_repeat: int = 1, rare_button_share: float = 0.05, change_repeat: int = 1,
-                 history_dropout: float = 0.0) -> None:
+                 history_dropout: float = 0.0, post_event_actions: bool = True) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
@@ -76,6 +79,7 @@ class CropDataset(torch.utils.data.Dataset):
         if not 0.0 <= history_dropout < 1.0:
             raise ValueError(f"data.history_dropout: expected a probability in [0, 1), got {history_dropout!r}")
         self.t_star_jitter, self.history_dropout = t_star_jitter, history_dropout
+        self.post_event_actions = post_event_actions
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
         if manifest["build"]["frame_size"] != frame_size:
@@ -241,4 +245,5 @@ class CropDataset(torch.utils.data.Dataset):
             "bpt_ids": self.vocab.labels(offsets_d),
             "event_offset": offsets_d,
             "step_mask": valid,
+            "action_mask": valid if self.post_event_actions else valid & ~(offsets_d > 0),
         }

@@ -42,4 +42,5 @@ def synthetic_batch(cfg: ModelConfig, tokenizer: TextTokenizer, batch_size: int 
         mouse_ids=torch.randint(0, 441, (batch_size, chunk), generator=g),
         event_offset=offsets,
         step_mask=torch.ones(batch_size, chunk, dtype=torch.bool),
+        action_mask=torch.ones(batch_size, chunk, dtype=torch.bool),
     )

@@ -19,6 +19,7 @@ class PolicyBatch:
     mouse_ids: torch.Tensor     # int64 (B, C): mouse tokens a_t^mouse
     event_offset: torch.Tensor  # int64 (B, C): d = t - t* (NO_EVENT if the episode has none)
     step_mask: torch.Tensor     # bool (B, C): steps that carry targets (False past a segment end)
+    action_mask: torch.Tensor   # bool (B, C): of those, the steps whose actions are trained (a data flag may drop some)
 
     def to(self, device: torch.device | str) -> PolicyBatch:
         return replace(self, **{f.name: getattr(self, f.name).to(device) for f in fields(self)})

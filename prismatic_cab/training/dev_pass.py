@@ -143,6 +143,7 @@ class DevPass:
             batch = self.collate([self.dataset[int(i)] for i in picked]).to(device)
             weight = torch.as_tensor(real, device=device)
             batch.step_mask &= weight[:, None]
+            batch.action_mask &= weight[:, None]
             out = policy(batch)
             parts = policy.loss(out, batch)
             local = self._sums(policy, out, batch, parts)

@@ -119,7 +119,8 @@ class TrainingStrategy(abc.ABC):
                               drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=cfg.data.t_star_jitter,
                               window_repeat=cfg.data.window_repeat, rare_button_repeat=cfg.data.rare_button_repeat,
                               rare_button_share=cfg.data.rare_button_share, change_repeat=cfg.data.change_repeat,
-                              history_dropout=cfg.data.history_dropout)
+                              history_dropout=cfg.data.history_dropout,
+                              post_event_actions=cfg.data.post_event_actions)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)

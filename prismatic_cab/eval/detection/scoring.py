@@ -93,7 +93,7 @@ def _query_batch(policy: EvalPolicy, data: list[EpisodeData], queries: list[_Que
                        bpt_ids=torch.zeros(n, stride, dtype=torch.long, device=device),
                        button_ids=as_t(buttons), mouse_ids=as_t(mice),
                        event_offset=torch.full((n, stride), NO_EVENT, dtype=torch.long, device=device),
-                       step_mask=as_t(valid))
+                       step_mask=as_t(valid), action_mask=as_t(valid))
 
 
 @torch.no_grad()

@@ -72,7 +72,7 @@ class DataConfig:
     # task (fewer than rare_button_share of that task's examples: craft's once-per-episode inventory key) is listed
     # this many times, multiplied with window_repeat (never applied to the dev pass)
     rare_button_repeat: int = 1
-    rare_button_share: float = 0.05
+    rare_button_share: float = 0.05      # a first button label under this share of its task's examples counts as rare
     # issue 18's keyframe flag (1 = off): every training example whose first button label differs from the previous
     # line's, or that starts its recording, is listed this many times (multiplied with the other repeats; never on dev)
     change_repeat: int = 1

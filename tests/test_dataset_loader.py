@@ -285,7 +285,8 @@ def test_rare_button_repeat_lists_rare_first_keys_b_times_times_the_window_repea
     by_task = {}
     for s, (seg, ts) in enumerate(zip(split.segments, steps)):
         by_task.setdefault(seg["meta"]["task"], []).extend(first[(s, int(t))] for t in ts)
-    for s, (seg, ts, rare) in enumerate(zip(split.segments, steps, split._rare_first_buttons(steps, 0.1))):
+    rares = split._rare_first_buttons(split._decision_buttons(steps)[0], 0.1)
+    for s, (seg, ts, rare) in enumerate(zip(split.segments, steps, rares)):
         labels = by_task[seg["meta"]["task"]]
         expected = [labels.count(first[(s, int(t))]) < 0.1 * len(labels) for t in ts]
         assert rare.tolist() == expected, s

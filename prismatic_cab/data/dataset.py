@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import os
 import zlib
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -108,42 +109,39 @@ class CropDataset(torch.utils.data.Dataset):
             for ts, rep, seg in zip(steps, repeats, self.segments):
                 if seg["meta"]["t_star"] is not None:
                     rep[np.abs(ts - int(seg["meta"]["t_star"])) < bpt_window] *= window_repeat
-        if rare_button_repeat > 1:
-            for rep, rare in zip(repeats, self._rare_first_buttons(steps, rare_button_share)):
-                rep[rare] *= rare_button_repeat
-        if change_repeat > 1:
-            for rep, change in zip(repeats, self._button_changes(steps)):
-                rep[change] *= change_repeat
+        if rare_button_repeat > 1 or change_repeat > 1:
+            now, before = self._decision_buttons(steps)
+            if rare_button_repeat > 1:
+                for rep, rare in zip(repeats, self._rare_first_buttons(now, rare_button_share)):
+                    rep[rare] *= rare_button_repeat
+            if change_repeat > 1:
+                for rep, ts, a, b in zip(repeats, steps, now, before):
+                    rep[(a != b) | (ts == 0)] *= change_repeat   # a label change, or the recording's first line
         rows = [np.stack([np.full_like(ts, s), ts], 1).repeat(rep, axis=0)
                 for s, (ts, rep) in enumerate(zip(steps, repeats))]
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
 
-    def _first_buttons(self, steps: list[np.ndarray], lag: int = 0) -> list[np.ndarray]:
-        """Per segment, the button label of line t - ``lag`` for each of its decision steps t (clipped to the
-        segment's first stored line)."""
-        return [self._actions(s, seg)[np.maximum(ts - lag, seg["meta"]["start"]) - seg["meta"]["start"], 0]
-                for s, (seg, ts) in enumerate(zip(self.segments, steps))]
+    def _decision_buttons(self, steps: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Per segment, the button label of each decision step t and of line t - 1 (clipped to the segment's first
+        stored line), from one read of each action table."""
+        now, before = [], []
+        for s, (seg, ts) in enumerate(zip(self.segments, steps)):
+            table, start = self._actions(s, seg), seg["meta"]["start"]
+            now.append(table[ts - start, 0])
+            before.append(table[np.maximum(ts - 1, start) - start, 0])
+        return now, before
 
-    def _button_changes(self, steps: list[np.ndarray]) -> list[np.ndarray]:
-        """Per segment, which decision steps change the button label from the previous line, or start the recording."""
-        return [(now != before) | (ts == 0)
-                for ts, now, before in zip(steps, self._first_buttons(steps), self._first_buttons(steps, lag=1))]
-
-    def _rare_first_buttons(self, steps: list[np.ndarray], share: float) -> list[np.ndarray]:
-        """Per segment, which of its decision steps ``steps`` have a first button label whose share among the
-        decision steps of the segment's task is below ``share``."""
-        firsts = self._first_buttons(steps)
-        counts: dict[str, dict[int, int]] = {}
+    def _rare_first_buttons(self, firsts: list[np.ndarray], share: float) -> list[np.ndarray]:
+        """Per segment, which of its decision steps' first button labels ``firsts`` have a share below ``share``
+        among the decision steps of the segment's task."""
+        counts: dict[str, Counter] = {}
         for seg, ids in zip(self.segments, firsts):
-            task = counts.setdefault(seg["meta"]["task"], {})
-            for button, n in zip(*np.unique(ids, return_counts=True)):
-                task[int(button)] = task.get(int(button), 0) + int(n)
+            counts.setdefault(seg["meta"]["task"], Counter()).update(ids.tolist())
         out = []
         for seg, ids in zip(self.segments, firsts):
             task = counts[seg["meta"]["task"]]
             total = sum(task.values())
-            rare = {button for button, n in task.items() if n < share * total}
-            out.append(np.isin(ids, list(rare)))
+            out.append(np.isin(ids, [button for button, n in task.items() if n < share * total]))
         return out
 
     def __len__(self) -> int:

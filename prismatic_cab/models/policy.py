@@ -146,7 +146,7 @@ class CaBPolicy(nn.Module):
         """Summed next-token losses per part (completion + button + mouse) with their target counts."""
         step_mask = batch.step_mask.bool()
         parts, extras = self.completion_head.loss(output.completion, batch.bpt_ids, batch.event_offset, step_mask)
-        smoothing, action_mask = self.cfg.label_smoothing, step_mask & batch.action_mask.bool()
+        smoothing, action_mask = self.cfg.label_smoothing, self.action_targets(batch)
         parts["button"] = masked_cross_entropy(output.button_logits, batch.button_ids, action_mask, smoothing)
         parts["mouse"] = masked_cross_entropy(output.mouse_logits, batch.mouse_ids, action_mask, smoothing)
         return LossParts(sums={k: v[0] for k, v in parts.items()}, counts={k: v[1] for k, v in parts.items()},
@@ -156,7 +156,13 @@ class CaBPolicy(nn.Module):
         """Number of targets ``loss`` will sum over, known before the forward pass (for global normalisation)."""
         step_mask = batch.step_mask.bool()
         completion = self.completion_head.target_weights(batch.event_offset, step_mask).sum()
-        return completion + 2 * (step_mask & batch.action_mask.bool()).sum()
+        return completion + 2 * self.action_targets(batch).sum()
+
+    @staticmethod
+    def action_targets(batch: PolicyBatch) -> torch.Tensor:
+        """The steps whose button and mouse targets count: carrying targets (step_mask) and not masked by a data flag
+        (action_mask), so a caller that narrows step_mask narrows the actions too."""
+        return batch.step_mask.bool() & batch.action_mask.bool()
 
     def completion_score(self, completion: torch.Tensor) -> torch.Tensor:
         """Per-step switching score s_t (BPT: the full triangular kernel over p_t)."""

@@ -142,8 +142,7 @@ class DevPass:
             picked = np.where(real, batch_rows, self.indices[0])   # padding repeats an example, weight 0
             batch = self.collate([self.dataset[int(i)] for i in picked]).to(device)
             weight = torch.as_tensor(real, device=device)
-            batch.step_mask &= weight[:, None]
-            batch.action_mask &= weight[:, None]
+            batch.step_mask &= weight[:, None]   # the loss's action targets follow (policy.action_targets)
             out = policy(batch)
             parts = policy.loss(out, batch)
             local = self._sums(policy, out, batch, parts)

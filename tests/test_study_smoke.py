@@ -46,9 +46,9 @@ def test_presets_are_validated_and_name_the_field():
         replace(get_preset("smoke"), e2_composites=("mine:stone+craft:furnace",))
     with pytest.raises(ValueError, match="preset"):
         get_preset("medium")
-    bank_like = get_preset("full")   # no-event segments only of the preset's own tasks
+    bank_like = get_preset("learn_bank_like")   # no-event segments only of the preset's own tasks
     with pytest.raises(ValueError, match="shards_extra.*the preset's tasks"):
-        replace(bank_like, tasks=bank_like.tasks[:4], e2_composites=("combat:cow+craft:stick",),
+        replace(bank_like, tasks=bank_like.tasks[:2], e2_composites=("combat:cow+craft:crafting_table",),
                 e2_single_tasks=())
     assert replace(bank_like, shards_extra=bank_like.shards_extra[:6] + ("--tasks", "[craft:stick]"),
                    tasks=("craft:stick",), e2_composites=("craft:stick+craft:stick",), e2_single_tasks=()).tasks

@@ -1,12 +1,12 @@
 """The paper's study end to end on the embedded testbed (issue 11): one command, resumable, reported.
 
     python vla_scripts/run_study.py --preset smoke --out runs/study_smoke     # <= 3 minutes, CI
-    python vla_scripts/run_study.py --preset full  --out runs/study           # <= 90 minutes (make study)
+    python vla_scripts/run_study.py --preset full  --out runs/study           # <= 4 hours, resumable (make study)
     python vla_scripts/run_study.py --preset ablations --out runs/study      # full + the ablation rows
     python vla_scripts/run_study.py --preset learn --out runs/learn           # <= 30 min: does it still learn?
 
 Stages (``prismatic_cab.study.pipeline``, a graph run on the box's 2 cores): data (noised-expert VPT
-recordings -> shards), select (frozen vs trained vision sweep, by dev E1), train (the six
+recordings -> shards), select (the preset's CaB-When sweep, by dev step AP), train (the six
 ``configs/testbed`` methods), exports, banks (dev/test), e1 (+ readout ablation), e1_controls, e2 (When x
 How), e2_single (Single-SR, 32 tasks), e2_scripted (the expert acts, the wrappers switch), audit,
 ablation_* (``ablations`` preset only), report. The ``ablations`` preset shares a folder with ``full``.

@@ -12,20 +12,20 @@ select sweep and 10 steps per training (global batch 4, one process per training
 Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 
 ``full`` -- issue 18's study, sized for <= 4 hours of the 2-core box: 8 tasks (2 per group: craft
-crafting_table/stick, combat cow/chicken, mine oak_log/iron_ore, smelt iron_ingot/cooked_beef); training data
-shaped like a bank (issue 18's flags, measured in docs/results/testbed_sweep.md): 32 + 32 expert episodes per task
-at noise 0.1 and 0.4, recorded for the full 600 steps, decision steps over the whole episode, eventless recordings
-kept as "no event" segments, in-window examples listed 8 times (``--data.window_repeat 8``), the noised lines
-holding the expert's intended actions and lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING``: the levers
-under which a policy of this stack first acted); 1000 steps of global batch 16 per training (2 ranks x 8) with 5
-dev passes of 512 held-out examples; a 2-setting select sweep of
-CaB-When (vision trained / trained and deeper; the winner's run is the study's cab_when, its overrides every
+crafting_table/stick, combat cow/chicken, mine oak_log/iron_ore, smelt iron_ingot/cooked_beef); the training recipe
+under which this stack's detector and policy did best on held-out banks (docs/results/testbed_sweep.md, sixth and
+seventh sessions): the paper's event-centred crops of 96 noise-0.1 expert episodes per task whose lines hold the
+expert's intended actions and whose expert acts on what the frames show (``--labels intended --view observable``),
+the action targets after t* masked (``--data.post_event_actions false``: those steps still train the completion
+head), the vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``);
+3000 steps of global batch 16 per training (2 ranks x 8) with 5 dev passes of 512 held-out examples; a 2-setting
+select sweep of CaB-When (4 stacked frames / one frame; the winner's run is the study's cab_when, its overrides every
 training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts
 (noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800
 horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per
 method: a 95% CI of at most +-10 points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap
-2000. The paper uses 50 episodes per task and a pretrained 3B
-model. The paper's data design (event-centred crops of expert recordings) is the ``learn`` preset's.
+2000. The paper uses 50 episodes per task and a pretrained 3B model. The bank-shaped data of the earlier ``full``
+(full-horizon recordings, no-event segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
 testbed configs' backbone, 4 tasks x 64 noised-expert episodes (intended labels), 1500 steps of 16 at lr 3e-3 with
@@ -147,15 +147,13 @@ class StudyPreset:
         return asdict(self)
 
 
-#: the select stage's settings of the sweep method (CaB-When): the vision encoder trained, and trained with a deeper,
-#: wider encoder (the model-size lever on the part that must read the boundary from pixels). Same data, steps and
-#: seed; the best by dev step AP wins. The frozen encoder (the paper's default for a pretrained SigLIP) is not swept
-#: any more: a frozen *random* tower lost on every held-out curve measured (issue 18, docs/results/testbed_sweep.md:
-#: dev window AUROC 0.52 frozen vs 0.66 trained on the same bank-shaped shards).
+#: the select stage's settings of the sweep method (CaB-When): 4 stacked frames (the configs') and one frame (the
+#: current frame only; in the seventh session's rows it lifted Single-SR 14/64 -> 18/64 but lowered test step AUROC
+#: 0.840 -> 0.797, so the select stage decides it by dev step AP). Same data, steps and seed; the vision tower is
+#: trained in both (``LEARNING_TRAINING``: a frozen random tower lost on every held-out curve measured).
 FULL_SWEEP = (
-    ("trained", ("--model.freeze_vision", "false")),
-    ("trained_deep", ("--model.freeze_vision", "false", "--model.backbone.vision_hidden_size", "64",
-                      "--model.backbone.vision_num_layers", "2", "--model.backbone.vision_intermediate_size", "128")),
+    ("frames4", ("--model.num_frames", "4")),
+    ("frames1", ("--model.num_frames", "1")),
 )
 #: the study's 8 tasks, 2 per group
 FULL_TASKS = ("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log", "mine:iron_ore",
@@ -181,6 +179,13 @@ def bank_like_shards(tasks: tuple[str, ...]) -> tuple[str, ...]:
 #: cuts 2.21 -> 0.83 nats), a learning rate 10x the configs' 3e-4 (at 3e-4 the action head stayed the constant
 #: predictor for 1,000 steps) and the vision tower trained (a frozen random tower is a random projection)
 LEARNING_RECORDINGS = ("--labels", "intended")
+#: the expert acts on what its frames show (``make_demo_data.py --view observable``: no target it cannot see), so
+#: its actions can be read from the frames (docs/results/testbed_sweep.md, fifth session)
+OBSERVABLE_RECORDINGS = ("--view", "observable")
+#: the action targets of the steps after t* masked (the crops' post-event stretch outnumbered a craft episode's
+#: t = 0 inventory-opening examples 24:1; docs/results/testbed_sweep.md, seventh session); the completion head still
+#: trains on those steps
+POST_EVENT_MASKED = ("--data.post_event_actions", "false")
 LEARNING_RATE = ("--optimizer.lr", "0.003")
 LEARNING_TRAINING = (*LEARNING_RATE, "--model.freeze_vision", "false")
 
@@ -201,17 +206,16 @@ PRESETS: dict[str, StudyPreset] = {
         ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
         name="full", tasks=FULL_TASKS,
-        train_episodes_per_task=32, train_noise=0.1, data_seed=0, max_steps=1000, save_interval=500,
+        train_episodes_per_task=96, train_noise=0.1, data_seed=0, max_steps=3000, save_interval=1000,
         global_batch_size=16,
         per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6,
         bank_horizon=0, bank_experts=FULL_BANK_EXPERTS, bootstrap=2000,
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
-        e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=4,
-        dev_passes=5, dev_examples=512, train_extra=("--data.window_repeat", "8", *LEARNING_RATE),
-        frame_size=224, pipeline="study", extra_train_noise=(0.4,),
-        record_extra=BANK_LIKE_RECORDINGS + LEARNING_RECORDINGS, shards_extra=bank_like_shards(FULL_TASKS),
+        e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=8,
+        dev_passes=5, dev_examples=512, train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED),
+        frame_size=224, pipeline="study", record_extra=LEARNING_RECORDINGS + OBSERVABLE_RECORDINGS,
         e2_greedy_actions=True),
 }
 

@@ -15,15 +15,16 @@ Single-SR on one task, one ablation row (K = 40). Its numbers mean nothing.
 crafting_table/stick, combat cow/chicken, mine oak_log/iron_ore, smelt iron_ingot/cooked_beef); the training recipe
 under which this stack's detector and policy did best on held-out banks (docs/results/testbed_sweep.md, sixth and
 seventh sessions): the paper's event-centred crops of 96 noise-0.1 expert episodes per task whose lines hold the
-expert's intended actions and whose expert acts on what the frames show (``--labels intended --view observable``),
-the action targets after t* masked (``--data.post_event_actions false``: those steps still train the completion
-head), the vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``);
-3000 steps of global batch 16 per training (2 ranks x 8) with 5 dev passes of 512 held-out examples; a 2-setting
-select sweep of CaB-When (4 stacked frames / one frame; the winner's run is the study's cab_when, its overrides every
-training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts
-(noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800
-horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per
-method: a 95% CI of at most +-10 points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap
+expert's intended actions and whose expert acts on what the frames show (``--labels intended --view observable``), the
+action targets after t* masked (``--data.post_event_actions false``: those steps still train the completion head), the
+vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``); 3000 steps of
+global batch 16 per training (2 ranks x 8, data loaded in each rank's own process: a loader worker per rank halved
+samples/s on the 2 cores, 57 against 99-133 in the seventh session's runs) with 5 dev passes of 512 held-out examples;
+a 2-setting select sweep of CaB-When (4 stacked frames / one frame; the winner's run is the study's cab_when, its
+overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised
+experts (noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the
+full 1800 horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96
+per method: a 95% CI of at most +-10 points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap
 2000. The paper uses 50 episodes per task and a pretrained 3B model. The bank-shaped data of the earlier ``full``
 (full-horizon recordings, no-event segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
@@ -208,7 +209,7 @@ PRESETS: dict[str, StudyPreset] = {
         name="full", tasks=FULL_TASKS,
         train_episodes_per_task=96, train_noise=0.1, data_seed=0, max_steps=3000, save_interval=1000,
         global_batch_size=16,
-        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6,
+        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=0, bank_episodes_per_task=6,
         bank_horizon=0, bank_experts=FULL_BANK_EXPERTS, bootstrap=2000,
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),

@@ -1,4 +1,6 @@
-"""``study/report``: the verdict rule, the claims and control verdicts read through the typed results (no study run)."""
+"""``study/report``, ``study/claims``, ``study/versus_controls``, ``study/targets``: the verdict rule, the lever an
+inconclusive claim names, the paired control verdicts and the target readings, through the typed results (no study
+run)."""
 
 from __future__ import annotations
 
@@ -11,19 +13,21 @@ from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
 from prismatic_cab.eval.core.e1 import run_e1
 from prismatic_cab.eval.core.metrics import E2_METRICS
 from prismatic_cab.eval.core.results import E1Results, MethodId
-from prismatic_cab.eval.core.scores_io import ScoreRecord
-from prismatic_cab.study.report import (
+from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+from prismatic_cab.study.claims import (
     FAILS,
     HOLDS,
     OPEN,
-    action_decoding,
     better,
-    learned,
+    deciding_lever,
+    episodes_to_separate,
     method_key,
     scripted_overrun,
-    wall_clock,
 )
+from prismatic_cab.study.report import action_decoding, wall_clock
 from prismatic_cab.study.runner import StageRecord
+from prismatic_cab.study.targets import control_targets, detection_targets, policy_targets
+from prismatic_cab.study.versus_controls import learned_status, versus_controls
 
 
 def test_verdict_rule():
@@ -59,9 +63,22 @@ def test_wall_clock_spans_first_start_to_last_finish():
     assert wall_clock(stages).startswith("not known") and "for c" in wall_clock(stages)
 
 
-def controls_results(tmp_path) -> E1Results:
-    """E1 of a detector that fires at t*, one that is as flat as the constant control, their shuffled scores and
-    the constant control, on one small bank."""
+def test_an_inconclusive_comparison_names_the_episodes_that_would_decide_it():
+    # half-widths 0.1 + 0.1 against a gap of 0.1: (0.2 / 0.1)^2 = 4x the episodes
+    assert episodes_to_separate((0.5, [0.4, 0.6]), (0.6, [0.5, 0.7])) == pytest.approx(4.0)
+    assert episodes_to_separate((0.5, [0.4, 0.6]), (0.5, [0.3, 0.7])) is None       # no gap: episodes cannot decide
+    assert episodes_to_separate((None, None), (0.5, [0.3, 0.7])) is None
+    text = deciding_lever([("a vs b", (0.5, [0.4, 0.6]), (0.6, [0.5, 0.7]), OPEN),
+                           ("a vs c", (0.5, [0.4, 0.6]), (0.5, [0.3, 0.7]), OPEN),
+                           ("a vs d", (0.9, [0.85, 0.95]), (0.1, [0.0, 0.2]), HOLDS)])
+    assert text == "a vs b: gap 10.0 points, about 4.0x the episodes if it held; a vs c: gap 0, more episodes " \
+        "cannot decide it"   # a decided comparison names no lever
+
+
+def controls_folder(tmp_path):
+    """Score records of ``e1_controls``' kinds: a detector that fires at t*, one as flat as the constant control, one
+    that reads only the task (events only in craft:stick, always at step 20) whose shuffle within its task is itself,
+    their shuffled scores and the constant control."""
     rng = np.random.default_rng(0)
     recs = {"dev": [], "test": []}
     for split in recs:
@@ -71,22 +88,98 @@ def controls_results(tmp_path) -> E1Results:
             good = rng.random(60) * 0.1
             if t_star is not None:
                 good[t_star - 1:t_star + 2] = 3.0
-            recs[split].append((f"{split}{i}", task, t_star, good))
+            prior_t = 20 if task == "craft:stick" else None
+            prior = np.full(60, 0.05)
+            if prior_t is not None:
+                prior[prior_t - 1:prior_t + 2] = 3.0
+            recs[split].append((f"{split}{i}", task, t_star, good, prior_t, prior))
     by_split = {}
     for split, eps in recs.items():
         shuffled = [eps[(i + 5) % len(eps)][3] for i in range(len(eps))]
-        by_split[split] = [ScoreRecord("cab/full", e, t, s, g) for e, t, s, g in eps] + \
-            [ScoreRecord("cab/full/shuffled", e, t, s, sh) for (e, t, s, _), sh in zip(eps, shuffled)] + \
-            [ScoreRecord("control/constant", e, t, s, np.ones(60)) for e, t, s, _ in eps] + \
-            [ScoreRecord(m, e, t, s, np.ones(60)) for m in ("flat/full", "flat/full/shuffled") for e, t, s, _ in eps]
+        same_task = [eps[(i + 2) % len(eps)][5] for i in range(len(eps))]   # i + 2: the same task, the same scores
+        by_split[split] = [ScoreRecord("cab/full", e, t, s, g) for e, t, s, g, *_ in eps] + \
+            [ScoreRecord("cab/full/shuffled", e, t, s, sh) for (e, t, s, *_), sh in zip(eps, shuffled)] + \
+            [ScoreRecord("control/constant", e, t, s, np.ones(60)) for e, t, s, *_ in eps] + \
+            [ScoreRecord(m, e, t, s, np.ones(60)) for m in ("flat/full", "flat/full/shuffled")
+             for e, t, s, *_ in eps] + \
+            [ScoreRecord("prior/full", e, t, pt, p) for e, t, _, _, pt, p in eps] + \
+            [ScoreRecord("prior/full/shuffled", e, t, pt, sh) for (e, t, _, _, pt, *_), sh in zip(eps, same_task)]
+    return by_split
+
+
+def prior_bank(by_split: dict) -> dict:
+    """The "prior" rows on their own bank (events only in craft:stick at step 20) with the constant control."""
+    out = {}
+    for split, recs in by_split.items():
+        prior = [r for r in recs if r.method.startswith("prior/")]
+        t_of = {r.episode: r.t_star for r in prior}
+        out[split] = prior + [ScoreRecord("control/constant", r.episode, r.task, t_of[r.episode], r.scores)
+                              for r in recs if r.method == "control/constant"]
+    return out
+
+
+def write_controls(tmp_path, by_split) -> None:
+    for split, recs in by_split.items():
+        write_scores(tmp_path / f"scores_{split}.jsonl", recs)
+    run_e1(by_split["dev"], by_split["test"], tmp_path / "eval", bootstrap=200)
+
+
+def controls_results(tmp_path) -> E1Results:
+    by_split = controls_folder(tmp_path)
+    by_split = {k: [r for r in v if not r.method.startswith("prior/")] for k, v in by_split.items()}
     return E1Results.from_json(run_e1(by_split["dev"], by_split["test"], tmp_path, bootstrap=200), "results")
 
 
-def test_a_method_is_learned_only_above_both_controls(tmp_path):
-    rows = learned(controls_results(tmp_path))
-    assert list(rows) == ["cab/full", "flat/full"] and rows["cab/full"]["status"] == "learned"
+def test_a_method_is_learned_only_when_its_paired_difference_clears_both_controls(tmp_path):
+    by_split = controls_folder(tmp_path)
+    main = {k: [r for r in v if not r.method.startswith("prior/")] for k, v in by_split.items()}
+    write_controls(tmp_path / "main", main)
+    rows = versus_controls(tmp_path / "main")
+    assert sorted(rows) == ["cab/full", "flat/full"] and rows["cab/full"]["status"] == "learned"
+    assert rows["cab/full"]["minus_constant"]["f1"]["ci"][0] > 0 and rows["cab/full"]["f1"][0] == 1.0
     assert rows["flat/full"]["status"] == "not learned"   # no better than the constant control
-    assert rows["cab/full"]["f1"][0] == 1.0 and rows["cab/full"]["constant"][0] < 1.0
+    assert rows["flat/full"]["minus_constant"]["f1"] == {"diff": 0.0, "ci": [0.0, 0.0]}
+    # reads only the task: above the constant control, but its own shuffle is as good -> not learned
+    write_controls(tmp_path / "prior", prior_bank(by_split))
+    prior = versus_controls(tmp_path / "prior")["prior/full"]
+    assert prior["minus_constant"]["f1"]["ci"][0] > 0 and prior["minus_shuffled"]["f1"]["diff"] == 0.0
+    assert prior["status"] == "not learned"
+
+
+def test_the_learned_rule_needs_both_paired_cis_above_zero():
+    above, straddles = {"diff": 0.1, "ci": [0.02, 0.2]}, {"diff": 0.05, "ci": [-0.05, 0.15]}
+    assert learned_status(above, above) == "learned"
+    assert learned_status(straddles, above) == "not learned"   # its own episodes matter, firing everywhere does as well
+    assert learned_status(above, straddles) == "not learned"   # beats firing everywhere by a prior its shuffle shares
+    assert learned_status({"diff": 0.0, "ci": [0.0, 0.0]}, above) == "not learned"   # a CI touching 0 is not above
+
+
+def test_the_targets_read_the_goals_off_the_rows(tmp_path):
+    results = controls_results(tmp_path)
+    detection = {t.what: t for t, _ in detection_targets(results)}
+    assert detection["cab/full E1 F1"].met and detection["cab/full E1 F1"].value == 1.0
+    assert detection["cab/full False Completion"].met and detection["cab/full False Completion"].goal == "<= 20.0"
+    auroc = detection["cab/full step AUROC"]
+    assert auroc.met == (auroc.value >= 0.90) and auroc.goal == ">= 0.90"
+    rows = {k: {"minus_constant": {"f1": d}} for k, d in (("cab/full", {"diff": 0.2, "ci": [0.05, 0.3]}),
+                                                          ("x", {"diff": 0.1, "ci": [-0.02, 0.2]}))}
+    for m in ("binary", "hazard", "progress", "signed_distance", "cab_when"):
+        results.methods[m] = results.methods["cab/full"]
+        rows[m] = rows["x"]
+    control = {t.what: t for t, _ in control_targets(results, rows)}
+    assert control["cab/full F1 minus constant (paired)"].ci_clears is True
+    binary = control["binary F1 minus constant (paired)"]
+    assert binary.met and not binary.ci_clears   # above 0 at the point, its CI reaches below
+    single = E2Results([E2Entry("cab", "fs", True, {m: None for m in E2_METRICS} | {"single_sr": 0.55}, 96, 96, 0, 0,
+                                0, {"single_sr": [0.40, 0.65]})])
+    composite = E2Results([entry("cd", 0.1, 0.1, 0.0)])
+    policy = {t.what: t for t, _ in policy_targets(composite, single)}
+    sr = policy["cab Single-SR (96 episodes)"]
+    assert sr.met and sr.ci_clears is False   # 55% >= 50%, but the CI reaches down to 40%
+    half = policy["cab Single-SR CI half-width"]
+    assert half.value == pytest.approx(0.125) and half.met is False   # +-12.5 points: wider than +-10
+    assert policy["cab Composite-SR, CD, learned control"].met is False   # 0 is not > 0
+    assert policy["cab_when Composite-SR, CD, learned control"].met is None   # never run: not measured
 
 
 def test_method_key_prefers_the_readout_row_then_the_bare_name(tmp_path):

@@ -20,11 +20,13 @@ import pytest
 from prismatic_cab.eval.closed_loop.e2_types import E2Results
 from prismatic_cab.eval.core.results import E1Results
 from prismatic_cab.study import pipeline
-from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict, paired_against_constant
+from prismatic_cab.study.claims import FAILS, HOLDS, OPEN
+from prismatic_cab.study.learn import LEARN_ROWS, learn_verdict
 from prismatic_cab.study.pipeline import Stage, stages_for
 from prismatic_cab.study.presets import get_preset
 from prismatic_cab.study.raw_files import RAW_FILES
-from prismatic_cab.study.report import FAILS, HOLDS, OPEN, publish
+from prismatic_cab.study.report import publish
+from prismatic_cab.study.versus_controls import paired_against_constant
 from prismatic_cab.training.curves import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]

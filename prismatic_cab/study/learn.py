@@ -33,6 +33,7 @@ from prismatic_cab.study.stages import (
     stage_exports,
     train_all,
 )
+from prismatic_cab.study.versus_controls import paired_against_constant
 from prismatic_cab.training.curves import read_metrics
 
 LEARN_METHODS = ("binary", "cab")
@@ -54,17 +55,6 @@ def stage_learn_e1(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
     run_commands("e1", out, [("e1", e1)], 1)
     controls, summary = run_e1_controls("e1", out, p)
     return [e1, controls], summary
-
-
-def paired_against_constant(ctrl: Path, method_row: str, bootstrap: int) -> dict:
-    """Paired bootstrap of ``method_row`` minus the constant control on the test bank (frozen dev rules)."""
-    from prismatic_cab.eval.core.e1 import evaluate_e1_results
-    from prismatic_cab.eval.core.scores_io import read_scores
-
-    test = [r for r in read_scores(ctrl / "scores_test.jsonl") if r.method in (method_row, CONSTANT_CONTROL)]
-    res = evaluate_e1_results(test, ctrl / "eval" / "calibration.json", bootstrap=bootstrap, seed=0,
-                              reference_method=method_row)
-    return res.paired_of(CONSTANT_CONTROL)
 
 
 def learn_verdict(results: E1Results, last_dev: dict[str, dict], paired: dict[str, dict],

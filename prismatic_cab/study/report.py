@@ -1,11 +1,9 @@
 """``DIR/report.md`` of the testbed study, computed only from the stages' results files and done-markers.
 
-Why a separate module: the four claims of issue 11 are judged mechanically from the numbers and their
-95% CIs, so the verdicts cannot drift from the tables: a claim "holds" when the CIs separate in its
-favour, "does not hold" when they separate against it, and is "inconclusive" when they overlap (or a
-number is missing, e.g. no composite episode got to its first switch). The controls (a constant score,
-each method's scores shuffled across episodes) mark a method "not learned" unless its test F1 CI lies
-above both controls' CIs.
+Why computed: every number, verdict and target reading comes from those files, so the report cannot drift from
+the tables. The claims and their verdict rule are ``study.claims``; a method row is "learned" only if its paired
+F1 difference against both controls (constant score, its own scores shuffled across episodes) has a CI above 0
+(``study.versus_controls``); issue 18's goals are read off in ``study.targets``.
 """
 
 from __future__ import annotations
@@ -14,17 +12,18 @@ import json
 from pathlib import Path
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
-from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, is_control
+from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.switching import BPT_READOUTS
+from prismatic_cab.study.claims import claims, e1_cell, method_key, pct, scripted_overrun, with_ci
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 from prismatic_cab.study.raw_files import raw_files_section
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.stages import SelectionChoice, TrainRun
 from prismatic_cab.study.summaries import AuditSummary, BankSplit, SingleSRSummary, banks_from_json
+from prismatic_cab.study.targets import targets_section
+from prismatic_cab.study.versus_controls import versus_controls
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
-
-HOLDS, FAILS, OPEN = "holds", "does not hold", "inconclusive"
 
 
 def _load(path: Path) -> dict:
@@ -39,107 +38,6 @@ def _load_e1(path: Path) -> E1Results:
 
 def _load_e2(path: Path) -> E2Results:
     return E2Results.from_json(_load(path), str(path))
-
-
-def method_key(results: E1Results, method: str, readout: str = "full") -> MethodId:
-    """E1 row of a method: BPT exports get one row per readout (``cab/full``), baselines their name."""
-    for key in (MethodId(method, readout), MethodId(method)):
-        if str(key) in results.methods:
-            return key
-    raise KeyError(f"report: E1 results have no row for method {method!r} (rows: {sorted(results.methods)})")
-
-
-def _pct(x) -> str:
-    return "n/a" if x is None else f"{100 * x:.1f}"
-
-
-def _ci(value, ci) -> str:
-    if value is None:
-        return "n/a"
-    if not ci or ci[0] is None:
-        return _pct(value)
-    return f"{_pct(value)} [{_pct(ci[0])}, {_pct(ci[1])}]"
-
-
-def better(a: tuple, b: tuple, lower_is_better: bool) -> str:
-    """Is a better than b? Each is (value, [lo, hi]); separated CIs decide, overlap is inconclusive."""
-    (va, ca), (vb, cb) = a, b
-    if va is None or vb is None or not ca or not cb or None in (*ca, *cb):
-        return OPEN
-    if lower_is_better:
-        return HOLDS if ca[1] < cb[0] else FAILS if cb[1] < ca[0] else OPEN
-    return HOLDS if ca[0] > cb[1] else FAILS if cb[0] > ca[1] else OPEN
-
-
-def _all(verdicts: list[str]) -> str:
-    if verdicts and all(v == HOLDS for v in verdicts):
-        return HOLDS
-    return FAILS if FAILS in verdicts else OPEN
-
-
-def _metric(e1: E1Results, key: MethodId | str, metric: str) -> tuple:
-    row = e1.row(key)
-    return row.test.value(metric), row.ci_of(metric)
-
-
-def _e2_cell(e2: E2Results, export: str, switching: str, metric: str) -> tuple:
-    e = e2.entry(export, switching)
-    return (None, None) if e is None else e.cell(metric)
-
-
-def claims(e1: E1Results, e2: E2Results) -> list[dict]:
-    out = []
-    when = method_key(e1, "cab_when")
-    others = [method_key(e1, m) for m in METHODS if m != "cab_when"]
-    vs = [better(_metric(e1, when, "r_worst"), _metric(e1, k, "r_worst"), lower_is_better=True) for k in others]
-    out.append({"claim": "(a) CaB-When has the lowest R_worst of the six", "verdict": _all(vs),
-                "numbers": "; ".join(f"{k} {_ci(*_metric(e1, k, 'r_worst'))}" for k in [when, *others])})
-    full, ablated = method_key(e1, "cab", "full"), [method_key(e1, "cab", r) for r in ("before", "after")]
-    vs = [better(_metric(e1, full, "f1"), _metric(e1, k, "f1"), lower_is_better=False) for k in ablated]
-    out.append({"claim": "(b) the full kernel beats before-only and after-only on E1 F1", "verdict": _all(vs),
-                "numbers": "; ".join(f"{k} {_ci(*_metric(e1, k, 'f1'))}" for k in [full, *ablated])})
-    def e2m(export, switching, metric):
-        return _e2_cell(e2, export, switching, metric)
-    vs = [better(e2m(m, "cd", "overrun"), e2m(m, "fs", "overrun"), lower_is_better=True) for m in BPT_METHODS]
-    out.append({"claim": "(c) CD cuts Overrun against FS", "verdict": _all(vs),
-                "numbers": "; ".join(f"{m} {s.upper()} {_ci(*e2m(m, s, 'overrun'))}" for m in BPT_METHODS
-                                     for s in ("fs", "cd"))})
-    vs = []
-    for s in ("fs", "cd"):   # ">=": holds when How-ON is separated above, fails when separated below
-        v = better(e2m("cab", s, "composite_sr"), e2m("cab_when", s, "composite_sr"), lower_is_better=False)
-        vs.append(v)
-    out.append({"claim": "(d) How-ON >= How-OFF on Composite-SR", "verdict": _all(vs),
-                "numbers": "; ".join(f"{m} {s.upper()} {_ci(*e2m(m, s, 'composite_sr'))}" for s in ("fs", "cd")
-                                     for m in ("cab", "cab_when"))})
-    return out
-
-
-def scripted_overrun(results: E2Results) -> dict[str, dict]:
-    """Per export: Overrun (value, CI) under FS and CD with scripted control, and whether CD cuts it; with CD's
-    Premature and both Composite-SRs beside it (an Overrun cut by switching too early is not a better switch)."""
-    rows: dict[str, dict] = {}
-    for e in results.entries:
-        cells = {m: e.cell(m) for m in ("overrun", "premature", "composite_sr")}
-        rows.setdefault(e.export, {})[e.switching] = cells
-    return {m: {"cd": r["cd"]["overrun"], "fs": r["fs"]["overrun"], "cd_premature": r["cd"]["premature"],
-                "cd_composite_sr": r["cd"]["composite_sr"], "fs_composite_sr": r["fs"]["composite_sr"],
-                "verdict": better(r["cd"]["overrun"], r["fs"]["overrun"], lower_is_better=True)}
-            for m, r in rows.items() if "fs" in r and "cd" in r}
-
-
-def learned(controls: E1Results) -> dict[str, dict]:
-    """Per method row: its test F1, the two controls', and "learned" / "not learned"."""
-    rows = {}
-    const = _metric(controls, CONSTANT_CONTROL, "f1")
-    for key in controls.methods:
-        if is_control(key):
-            continue
-        own = _metric(controls, key, "f1")
-        shuffled = _metric(controls, MethodId.parse(key).shuffled(), "f1")
-        beats = [better(own, const, False), better(own, shuffled, False)]
-        rows[key] = {"f1": own, "constant": const, "shuffled": shuffled,
-                     "status": "learned" if all(b == HOLDS for b in beats) else "not learned"}
-    return rows
 
 
 def position_split(record: dict) -> tuple[float | None, float | None]:
@@ -199,22 +97,22 @@ def _e2_rows(results: E2Results, cols: tuple[str, ...]) -> list[str]:
     rows = []
     for e in results.entries:
         rows.append(f"| {e.export} | {'ON' if e.how else 'OFF'} | {e.switching.upper()} | "
-                    + " | ".join(_ci(*e.cell(k)) for k in cols) + f" | {e.n_episodes} |")
+                    + " | ".join(with_ci(*e.cell(k)) for k in cols) + f" | {e.n_episodes} |")
     return rows
 
 
 def selection_section(choice: SelectionChoice) -> list[str]:
     L = ["## Setting selection (select stage: the sweep method on two dev-split banks)", "",
          f"Chosen: **{choice.setting}** (`{' '.join(choice.overrides)}`), by {choice.by}.",
-         f"Selection bank 2: always-fire F1 {_pct(choice.always_fire_f1)}, in-window step base rate "
+         f"Selection bank 2: always-fire F1 {pct(choice.always_fire_f1)}, in-window step base rate "
          f"{_num(choice.base_rate, 3)} (the AP of a constant score).", "",
          "| setting | step AP | step AUROC | one-shot F1 | F1 | calibration-bank F1 | samples/s | training loop s |",
          "|---|---|---|---|---|---|---|---|"]
     for name, row in choice.f1.items():
         t = train_stats(TrainRun.from_json(choice.training[name], f"select: training.{name}").metrics)
         L.append(f"| {name} | {_num(row.step_ap, 3)} | {_num(row.step_auroc, 3)} | "
-                 f"{_ci(row.oneshot_f1, row.oneshot_f1_ci)} | {_ci(row.f1, row.ci)} | "
-                 f"{_pct(row.dev_f1)} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
+                 f"{with_ci(row.oneshot_f1, row.oneshot_f1_ci)} | {with_ci(row.f1, row.ci)} | "
+                 f"{pct(row.dev_f1)} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
     return L + [""]
 
 
@@ -255,8 +153,8 @@ def ablation_section(out: Path, p) -> list[str]:
     def cells(row: str) -> str:
         k, e = MethodId(row, "full"), e2.get(row)
         composite, sr2 = (e.cell("composite_sr"), e.cell("sr2_given_1")) if e else ((None, None), (None, None))
-        return (f"{_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
-                f"{_ci(*composite)} | {_ci(*sr2)} |")
+        return (f"{with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(e1, k, 'false_completion'))} | "
+                f"{with_ci(*composite)} | {with_ci(*sr2)} |")
     overrides = {row: " ".join(args) for row, args in p.ablations}
     L = ["## Ablations (the `cab` method retrained per row; E1 test bank, E2 composites under CD)", "",
          "Rows are paired on the same banks and E2 seeds; `main` is the study's `cab` run (K = 20, a = 0, "
@@ -318,7 +216,7 @@ def bank_section(banks: dict[str, BankSplit], groups: list[str]) -> list[str]:
     for split, b in banks.items():
         rates = b.event_rate_per_group
         L.append(f"| {split} ({b.episodes} episodes) | " + " | ".join(
-            f"{rates[g].events}/{rates[g].episodes} ({_pct(rates[g].event_rate)}%)" if g in rates else "-"
+            f"{rates[g].events}/{rates[g].episodes} ({pct(rates[g].event_rate)}%)" if g in rates else "-"
             for g in groups) + " |")
     return L
 
@@ -327,7 +225,7 @@ def e1_section(e1: E1Results, status: dict[str, dict]) -> list[str]:
     """Table 1 of the six methods with their controls' verdict, then the readout ablation of ``cab``."""
     groups = e1.groups
     L = ["", "## E1 (Table 1): six methods, test bank, 95% hierarchical-bootstrap CIs (percent)", "",
-         f"Always-fire F1 on this bank: {_pct(e1.always_fire_f1)} (2E / (2E + N): the paper's F1 floor). "
+         f"Always-fire F1 on this bank: {pct(e1.always_fire_f1)} (2E / (2E + N): the paper's F1 floor). "
          "One-shot F1 reads each episode's first trigger only (Premature: first trigger before t* - 20, of the "
          "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate).", "",
          "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | one-shot F1 | Premature "
@@ -337,17 +235,17 @@ def e1_section(e1: E1Results, status: dict[str, dict]) -> list[str]:
         k = method_key(e1, m)
         row = e1.row(k)
         test = row.test
-        L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
-                 + "/".join(_pct(test.group_f1.get(g)) for g in groups)
-                 + f" | {_ci(*_metric(e1, k, 'r_worst'))} | {_ci(test.oneshot.f1, row.ci_of('oneshot_f1'))}"
+        L.append(f"| {k} | {with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(e1, k, 'false_completion'))} | "
+                 + "/".join(pct(test.group_f1.get(g)) for g in groups)
+                 + f" | {with_ci(*e1_cell(e1, k, 'r_worst'))} | {with_ci(test.oneshot.f1, row.ci_of('oneshot_f1'))}"
                  f" | {test.oneshot.premature}/{test.n_events} | {_num(test.step_auroc, 3)}"
                  f" | {_num(test.step_ap, 3)} | {status.get(str(k), {}).get('status', 'n/a')} |")
     L += ["", "## Readout ablation (the `cab` export)", "", "| readout | F1 | False Completion | R_worst |",
           "|---|---|---|---|"]
     for r in BPT_READOUTS:
         k = method_key(e1, "cab", r)
-        L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(e1, k, 'false_completion'))} | "
-                 f"{_ci(*_metric(e1, k, 'r_worst'))} |")
+        L.append(f"| {k} | {with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(e1, k, 'false_completion'))} | "
+                 f"{with_ci(*e1_cell(e1, k, 'r_worst'))} |")
     return L
 
 
@@ -358,17 +256,27 @@ def position0_section(e1: E1Results, pos0: E1Results) -> list[str]:
          "|---|---|---|---|---|"]
     for m in BPT_METHODS:
         k = method_key(e1, m)
-        L.append(f"| {k} | {_ci(*_metric(e1, k, 'f1'))} | {_ci(*_metric(pos0, k, 'f1'))} | "
-                 f"{_ci(*_metric(e1, k, 'false_completion'))} | {_ci(*_metric(pos0, k, 'false_completion'))} |")
+        L.append(f"| {k} | {with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(pos0, k, 'f1'))} | "
+                 f"{with_ci(*e1_cell(e1, k, 'false_completion'))} | {with_ci(*e1_cell(pos0, k, 'false_completion'))} |")
     return L
+
+
+def _diff(d: dict) -> str:
+    return with_ci(d["diff"], d["ci"])
 
 
 def controls_section(status: dict[str, dict]) -> list[str]:
     L = ["", "Full E1 table as written by evaluate.py: [e1/table.md](e1/table.md).", "",
          "## Controls (E1 from score files: constant score, each method's scores shuffled across episodes)", "",
-         "| method | F1 | constant F1 | shuffled F1 | status |", "|---|---|---|---|---|"]
+         "Paired differences (the row minus the control, resampled episode by episode, frozen dev rules, percent "
+         "points); \"learned\" = the paired F1 difference's CI above 0 against both controls.", "",
+         "| method | F1 | constant F1 | shuffled F1 | F1 - constant | one-shot F1 - constant | step AP - constant "
+         "| F1 - shuffled | status |", "|---|---|---|---|---|---|---|---|---|"]
     for k, row in status.items():
-        L.append(f"| {k} | {_ci(*row['f1'])} | {_ci(*row['constant'])} | {_ci(*row['shuffled'])} | {row['status']} |")
+        c, sh = row["minus_constant"], row["minus_shuffled"]
+        L.append(f"| {k} | {with_ci(*row['f1'])} | {with_ci(*row['constant'])} | {with_ci(*row['shuffled'])} | "
+                 f"{_diff(c['f1'])} | {_diff(c['oneshot_f1'])} | {_diff(c['step_ap'])} | {_diff(sh['f1'])} | "
+                 f"{row['status']} |")
     return L
 
 
@@ -415,12 +323,13 @@ def audit_section(out: Path, cases: dict) -> list[str]:
 
 def claims_section(verdicts: list[dict], scripted: E2Results) -> list[str]:
     L = ["", "## Claims (judged from the CIs: overlap = inconclusive)", ""]
-    L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})" for c in verdicts]
+    L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})"
+          + (f"; to decide it -- {c['lever']}" if c["lever"] else "") for c in verdicts]
     L += ["", "Claim (c) again under scripted control (the expert acts, so Overrun measures the switch alone; beyond "
           "the paper, same rule):", ""]
-    L += [f"  - {m}: CD {_ci(*row['cd'])} vs FS {_ci(*row['fs'])}: **{row['verdict']}** (CD Premature "
-          f"{_ci(*row['cd_premature'])}; Composite-SR CD {_ci(*row['cd_composite_sr'])} vs FS "
-          f"{_ci(*row['fs_composite_sr'])})" for m, row in scripted_overrun(scripted).items()]
+    L += [f"  - {m}: CD {with_ci(*row['cd'])} vs FS {with_ci(*row['fs'])}: **{row['verdict']}** (CD Premature "
+          f"{with_ci(*row['cd_premature'])}; Composite-SR CD {with_ci(*row['cd_composite_sr'])} vs FS "
+          f"{with_ci(*row['fs_composite_sr'])})" for m, row in scripted_overrun(scripted).items()]
     return L
 
 
@@ -428,7 +337,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     """``out/report.md`` from the stages' results files and their markers (``stages``: ``run_stage``'s records)."""
     records = {k: StageRecord.from_json(s, f"stage {k}") for k, s in stages.items()}
     e1, e2 = _load_e1(out / "e1" / "results.json"), _load_e2(out / "e2" / "results.json")
-    status = learned(_load_e1(out / "e1_controls" / "eval" / "results.json"))
+    status = versus_controls(out / "e1_controls")
     verdicts = claims(e1, e2)
     scripted = _load_e2(out / "e2_scripted" / "results.json")
     L = _header(out, command, commit, records)
@@ -438,13 +347,15 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += e1_section(e1, status)
     L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
     L += controls_section(status)
-    L += e2_sections(e2, _load_e2(out / "e2_single" / "results.json"), scripted,
+    e2_single = _load_e2(out / "e2_single" / "results.json")
+    L += e2_sections(e2, e2_single, scripted,
                      SingleSRSummary.from_json(records["e2_single"].summary, "stage e2_single: summary").tasks,
                      action_decoding(out / "e2_single" / "episodes.jsonl"))
     if preset is not None and preset.ablations:
         L += ["", *ablation_section(out, preset)]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
     L += audit_section(out, AuditSummary.from_json(records["audit"].summary, "stage audit: summary").cases)
+    L += targets_section(e1, status, e2, e2_single)
     L += claims_section(verdicts, scripted)
     L += raw_files_section(out, e1)
     L.append("")

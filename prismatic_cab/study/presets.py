@@ -18,15 +18,16 @@ seventh sessions): the paper's event-centred crops of 96 noise-0.1 expert episod
 expert's intended actions and whose expert acts on what the frames show (``--labels intended --view observable``), the
 action targets after t* masked (``--data.post_event_actions false``: those steps still train the completion head), the
 vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``); 3000 steps of
-global batch 16 per training (2 ranks x 8, data loaded in each rank's own process: a loader worker per rank halved
-samples/s on the 2 cores, 57 against 99-133 in the seventh session's runs) with 5 dev passes of 512 held-out examples;
-a 2-setting select sweep of CaB-When (4 stacked frames / one frame; the winner's run is the study's cab_when, its
-overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per split) drawn from 9 noised
-experts (noise 0 .. 0.4) and the six exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the
-full 1800 horizon (learned and scripted control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96
-per method: a 95% CI of at most +-10 points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap
-2000. The paper uses 50 episodes per task and a pretrained 3B model. The bank-shaped data of the earlier ``full``
-(full-horizon recordings, no-event segments, ``window_repeat 8``) is ``learn_bank_like``'s.
+global batch 16 per training (2 ranks x 8, data loaded in each rank's own process, as in the seventh session's rows;
+the full run measured 60-75 samples/s this way against 57 for the learn preset's loader worker per rank, a different
+config, so no gain is claimed) with 5 dev passes of 512 held-out examples; a 2-setting select sweep of CaB-When (4
+stacked frames / one frame; the winner's run is the study's cab_when, its overrides every training's); banks of 6
+episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts (noise 0 .. 0.4) and the six
+exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800 horizon (learned and scripted
+control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10
+points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap 2000. The paper uses 50 episodes per
+task and a pretrained 3B model. The bank-shaped data of the earlier ``full`` (full-horizon recordings, no-event
+segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
 testbed configs' backbone, 4 tasks x 64 noised-expert episodes (intended labels), 1500 steps of 16 at lr 3e-3 with

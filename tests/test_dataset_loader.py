@@ -325,6 +325,9 @@ def test_post_event_actions_false_masks_the_action_targets_after_t_star_only(sha
         a, b = plain[i], until[i]
         assert np.array_equal(a["action_mask"], a["step_mask"])
         assert np.array_equal(b["action_mask"], a["step_mask"] & (a["event_offset"] <= 0))
+        # the dev pass's controls read the same mask without decoding frames
+        assert np.array_equal(until.trained_action_targets(i)[2], b["action_mask"])
+        assert np.array_equal(plain.trained_action_targets(i)[2], a["action_mask"])
         masked += int((a["step_mask"] & ~b["action_mask"]).sum())
         for key in ("button_ids", "mouse_ids", "bpt_ids", "event_offset", "step_mask"):
             assert np.array_equal(a[key], b[key]), key

@@ -74,6 +74,54 @@ def test_two_ranks_give_the_same_training_losses_with_the_dev_pass_and_the_same_
         assert two["dev_window_auroc"] == pytest.approx(one["dev_window_auroc"], abs=1e-6)
 
 
+def test_the_dev_pass_counts_the_action_targets_the_loss_trains_on(demo_shards, dev_shards, tmp_path):
+    """With data.post_event_actions false the steps after t* are no action targets in training; the dev pass's
+    button loss, its controls and its button accuracy leave them out too (the dev dataset takes the flag)."""
+    masked = in_process(demo_shards, tmp_path / "masked", dev_shards=dev_shards, max_steps=1, dev_examples=24,
+                        **{"data.post_event_actions": "false"})
+    dataset, indices = masked.dev.dataset, masked.dev.indices
+    assert not dataset.post_event_actions
+    after = sum(int((dataset.action_targets(int(i))[2] & ~dataset.trained_action_targets(int(i))[2]).sum())
+                for i in indices)
+    assert after > 0   # the dev examples hold post-event steps, so the two definitions differ here
+    def button_entropy(targets) -> float:
+        ids = np.concatenate([b[v] for b, _, v in (targets(int(i)) for i in indices)])
+        p = np.unique(ids, return_counts=True)[1] / len(ids)
+        return float(-(p * np.log(p)).sum())
+    assert masked.dev.controls["dev_control_button"] == pytest.approx(button_entropy(dataset.trained_action_targets))
+    assert masked.dev.controls["dev_control_button"] != pytest.approx(button_entropy(dataset.action_targets))
+    batch = masked.dev.collate([dataset[int(i)] for i in indices])
+    trained = masked.policy.action_targets(batch)[:, 0]
+    after = batch.step_mask[:, 0] & ~trained
+    assert after.any()
+    # a head that always says the commonest button of the post-event decision steps: its accuracy over the trained
+    # targets differs from its accuracy over every step, so the record shows which steps it counted
+    button = int(torch.mode(batch.button_ids[:, 0][after]).values)
+    masked.policy.button_head = ConstantButton(button, masked.policy.button_head.out_features)
+    ctx = init_distributed("cpu", "gloo")
+    try:
+        record = masked.dev.run(masked.policy, 1)
+    finally:
+        ctx.teardown()
+    hits = batch.button_ids[:, 0] == button
+    on_trained = float((hits & trained).sum() / trained.sum())
+    assert on_trained != pytest.approx(float((hits & batch.step_mask[:, 0]).sum() / batch.step_mask[:, 0].sum()))
+    assert record["dev_button_acc_pos0"] == pytest.approx(on_trained, abs=1e-6)
+
+
+class ConstantButton(torch.nn.Module):
+    """A button head whose argmax is always ``button``."""
+
+    def __init__(self, button: int, num_buttons: int) -> None:
+        super().__init__()
+        self.button, self.num_buttons = button, num_buttons
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        logits = torch.zeros(*hidden.shape[:-1], self.num_buttons, dtype=hidden.dtype)
+        logits[..., self.button] = 1.0
+        return logits
+
+
 def test_dev_shards_that_are_the_training_folder_are_refused(demo_shards, tmp_path):
     with pytest.raises(ValueError, match="is the training data folder"):
         in_process(demo_shards, tmp_path / "run", dev_shards=demo_shards, max_steps=1)
@@ -107,7 +155,7 @@ class LabelsOnly:
     def __init__(self, rows):
         self.rows = rows   # (task, button ids, mouse ids, step mask) per example
 
-    def action_targets(self, i):
+    def trained_action_targets(self, i):
         _, b, m, valid = self.rows[i]
         return np.array(b), np.array(m), np.array(valid)
 

@@ -193,6 +193,22 @@ class CropDataset(torch.utils.data.Dataset):
         rows = np.clip(steps, None, meta["stop"] - 1) - meta["start"]
         return np.where(valid, table[rows, 0], 0), np.where(valid, table[rows, 1], 0), valid
 
+    def trained_action_targets(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``action_targets`` with the mask the loss trains on (``action_mask``): the steps after the label t*
+        dropped when ``post_event_actions`` is false. The dev pass's action controls read these, so a dev loss and
+        its control count the same targets."""
+        button_ids, mouse_ids, valid = self.action_targets(index)
+        return button_ids, mouse_ids, self._trained(index, valid)
+
+    def _trained(self, index: int, valid: np.ndarray) -> np.ndarray:
+        if self.post_event_actions:
+            return valid
+        s, t = (int(x) for x in self.examples[index])
+        label_t_star = self.label_t_star(index, self.segments[s]["meta"])
+        if label_t_star is None:   # a "no event" segment has no t*: every step is before it
+            return valid
+        return valid & ~(t + np.arange(self.chunk_len) - label_t_star > 0)
+
     def task_of(self, index: int) -> str:
         """The task id of example ``index``'s segment (the instruction it is shown is one of its paraphrases)."""
         return self.segments[int(self.examples[index][0])]["meta"]["task"]
@@ -243,5 +259,5 @@ class CropDataset(torch.utils.data.Dataset):
             "bpt_ids": self.vocab.labels(offsets_d),
             "event_offset": offsets_d,
             "step_mask": valid,
-            "action_mask": valid if self.post_event_actions else valid & ~(offsets_d > 0),
+            "action_mask": self._trained(index, valid),
         }

@@ -29,6 +29,11 @@ Choices where the issue is silent (written down here):
   single distribution, fit to the dev set itself) and ``dev_control_{button,mouse}_task`` the entropy given the
   example's task (the best instruction lookup). A ``dev_loss_button`` above them means the action head has not
   learned to read the frames. Optimistic on purpose (no train/dev shift), and without label smoothing.
+- The action losses, their controls and ``dev_button_acc_pos0`` count the targets the training's loss counts
+  (``CropDataset.trained_action_targets``; the dev dataset takes ``data.post_event_actions``): with that flag false,
+  the steps after t* are no action targets in training, and a dev loss over them measured actions never trained
+  (a How-ON head conditioned on After tokens it never acted under: dev button loss 1.53 against How-OFF's 0.84 in
+  issue 18's eighth-session study).
 """
 
 from __future__ import annotations
@@ -80,7 +85,7 @@ def action_controls(dataset: CropDataset, indices: np.ndarray) -> dict[str, floa
     labels: dict[str, list] = {"button": [], "mouse": []}
     tasks: list[str] = []
     for i in indices:
-        button_ids, mouse_ids, valid = dataset.action_targets(int(i))
+        button_ids, mouse_ids, valid = dataset.trained_action_targets(int(i))
         labels["button"].append(button_ids[valid])
         labels["mouse"].append(mouse_ids[valid])
         tasks += [dataset.task_of(int(i))] * int(valid.sum())
@@ -168,8 +173,9 @@ class DevPass:
                 values += [(correct & (phase == k))[:, 0].sum().float(), (mask & (phase == k))[:, 0].sum().float()]
             values += [correct[:, :1].sum().float(), mask[:, :1].sum().float(),
                        correct[:, 1:].sum().float(), mask[:, 1:].sum().float()]
-        button_right = (out.button_logits[:, 0].argmax(-1) == batch.button_ids[:, 0]) & batch.step_mask[:, 0]
-        values += [button_right.sum().float(), batch.step_mask[:, 0].sum().float()]
+        trained = policy.action_targets(batch)[:, 0]   # the loss's action targets at the decision step
+        button_right = (out.button_logits[:, 0].argmax(-1) == batch.button_ids[:, 0]) & trained
+        values += [button_right.sum().float(), trained.sum().float()]
         return torch.stack(values)
 
     def _record(self, step: int, sums: np.ndarray, table: np.ndarray, seconds: float) -> dict:

@@ -161,7 +161,8 @@ class TrainingStrategy(abc.ABC):
                              "shard folder, or --dev_split dev for this folder's dev split")
         dataset = CropDataset(cfg.dev_shards, cfg.dev_split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
                               dataset_bpt_window(cfg), cfg.model.max_text_len, cfg.model.backbone.image_size,
-                              seed=cfg.seed, drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=0)
+                              seed=cfg.seed, drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=0,
+                              post_event_actions=cfg.data.post_event_actions)
         return DevPass(cfg, self.ctx, dataset, Collator(tokenizer.pad_id), cfg.model.completion.head_id == "bpt")
 
     def release_run_dir(self) -> None:

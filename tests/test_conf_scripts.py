@@ -39,6 +39,22 @@ def test_run_study_refuses_an_unknown_preset_before_making_its_folder(tmp_path):
     assert not (tmp_path / "study").exists()
 
 
+def test_run_study_keeps_the_commit_of_every_earlier_call(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_study_cli", REPO_ROOT / "vla_scripts" / "run_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    path = tmp_path / "study_config.json"
+    legacy = {"git_commit": "80b3667", "command": "python vla_scripts/run_study.py --preset full"}
+    assert module.earlier_invocations(legacy, path) == [{**legacy, "started_at": None}]   # a file from before the list
+    calls = [{"git_commit": "a", "command": "c", "started_at": "t0"}, {"git_commit": "b", "command": "c",
+                                                                       "started_at": "t1"}]
+    assert module.earlier_invocations({**legacy, "invocations": calls}, path) == calls
+    with pytest.raises(SystemExit, match="study_config.json: expected 'invocations'"):
+        module.earlier_invocations({"preset": {}}, path)
+
+
 def test_build_bank_refusals_name_the_field():
     assert parse_cli(BuildBankConfig, ["--out", "b"]).behaviour == ["expert:0.0", "expert:0.3", "expert:0.6"]
     with pytest.raises(ValueError, match="split"):

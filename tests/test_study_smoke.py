@@ -182,6 +182,9 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
 
     second, seconds = _run(out)
     assert set(second["skipped"]) == set(names) | {"report_ablations"}
+    calls = json.loads((out / "study_config.json").read_text())["invocations"]   # both calls kept, in order
+    assert len(calls) == 2 and calls[0]["started_at"] <= calls[1]["started_at"]
+    assert "- call 1: commit" in report and "- call 2:" not in report   # the report was written by the first call
     assert seconds < 15, f"a fully done study took {seconds:.1f}s to re-check"
 
 

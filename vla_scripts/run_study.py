@@ -42,6 +42,16 @@ def git_commit() -> str:
     return proc.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
 
 
+def earlier_invocations(old: dict, path: Path) -> list[dict]:
+    """The calls that wrote ``path`` before this one, so a report written by a later checkout still names the
+    commit each stage ran from (a file from before the list existed holds its one call's commit and command)."""
+    if "invocations" in old:
+        return old["invocations"]
+    if "git_commit" not in old or "command" not in old:
+        raise SystemExit(f"{path}: expected 'invocations' or 'git_commit' and 'command' (a study_config.json)")
+    return [{"git_commit": old["git_commit"], "command": old["command"], "started_at": None}]
+
+
 def main(argv: list[str]) -> dict:
     args = parse_cli(StudyCliConfig, argv)
     preset, out = get_preset(args.preset), Path(args.out).resolve()
@@ -53,11 +63,15 @@ def main(argv: list[str]) -> dict:
               "bank_behaviour": study_stages.behaviours(out, preset),
               "stages": [*(s.name for s in pipeline.stages_for(preset)), "report"]}
     config_path = out / "study_config.json"
+    this_call = {"git_commit": commit, "command": command, "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                                        time.gmtime())}
+    config["invocations"] = [this_call]
     if config_path.exists():
         old = json.loads(config_path.read_text())
         if not same_study(old["preset"], json.loads(json.dumps(config["preset"]))):   # tuples read back as lists
             raise SystemExit(f"out: {out} holds a study with other preset settings ({old['preset']['name']}); "
                              "use another --out")
+        config["invocations"] = earlier_invocations(old, config_path) + [this_call]
     config_path.write_text(json.dumps(config, indent=1))
     start = time.perf_counter()
     if preset.pipeline == "learn":

@@ -182,7 +182,8 @@ def wall_clock(stages: dict[str, StageRecord]) -> str:
 def _header(out: Path, command: str, commit: str, stages: dict[str, StageRecord]) -> list[str]:
     """Title, provenance and the wall time per stage."""
     L = [f"# Testbed study ({out.name})", "",
-         f"- command: `{command}`", f"- git commit: `{commit}`",
+         f"- command: `{command}`", f"- git commit: `{commit}` (this report's)",
+         *invocation_lines(out),
          "- configuration: [study_config.json](study_config.json)",
          f"- stage seconds summed: {sum(s.seconds for s in stages.values()):.1f} s (stages overlap; see the "
          "start and finish times below)", f"- wall clock: {wall_clock(stages)}", "",
@@ -193,6 +194,15 @@ def _header(out: Path, command: str, commit: str, stages: dict[str, StageRecord]
          "|---|---|---|---|---|"]
     return L + [f"| {k} | {_or_na(s.started_at)} | {_or_na(s.finished_at)} | {s.seconds:.1f} | "
                 f"{'skipped (done marker)' if s.skipped else 'ran'} |" for k, s in stages.items()]
+
+
+def invocation_lines(out: Path) -> list[str]:
+    """Every ``run_study.py`` call on ``out`` (``study_config.json``), so each stage's commit can be read off: a
+    stage ran in the last call that started before it (the wall-time table has its start)."""
+    path = out / "study_config.json"
+    calls = json.loads(path.read_text())["invocations"] if path.exists() else []
+    return [f"- call {i + 1}: commit `{c['git_commit']}`, started {_or_na(c['started_at'])}: `{c['command']}`"
+            for i, c in enumerate(calls)]
 
 
 def _or_na(x) -> str:

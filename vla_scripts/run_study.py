@@ -30,6 +30,7 @@ from prismatic_cab.study import learn, pipeline
 from prismatic_cab.study import stages as study_stages
 from prismatic_cab.study.presets import METHODS, get_preset, same_study
 from prismatic_cab.study.report import publish, write_report
+from prismatic_cab.study.runner import utc_now
 from prismatic_cab.util.cli import run_cli
 
 
@@ -63,8 +64,7 @@ def main(argv: list[str]) -> dict:
               "bank_behaviour": study_stages.behaviours(out, preset),
               "stages": [*(s.name for s in pipeline.stages_for(preset)), "report"]}
     config_path = out / "study_config.json"
-    this_call = {"git_commit": commit, "command": command, "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ",
-                                                                                        time.gmtime())}
+    this_call = {"git_commit": commit, "command": command, "started_at": utc_now()}
     config["invocations"] = [this_call]
     if config_path.exists():
         old = json.loads(config_path.read_text())

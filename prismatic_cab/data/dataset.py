@@ -198,16 +198,18 @@ class CropDataset(torch.utils.data.Dataset):
         dropped when ``post_event_actions`` is false. The dev pass's action controls read these, so a dev loss and
         its control count the same targets."""
         button_ids, mouse_ids, valid = self.action_targets(index)
-        return button_ids, mouse_ids, self._trained(index, valid)
+        return button_ids, mouse_ids, self._trained(valid, self.label_offsets(index))
 
-    def _trained(self, index: int, valid: np.ndarray) -> np.ndarray:
-        if self.post_event_actions:
-            return valid
+    def label_offsets(self, index: int) -> np.ndarray:
+        """d = t - t* of example ``index``'s chunk steps against its label t*; ``NO_EVENT`` (negative: every step
+        before the event) for a "no event" segment."""
         s, t = (int(x) for x in self.examples[index])
+        steps = t + np.arange(self.chunk_len)
         label_t_star = self.label_t_star(index, self.segments[s]["meta"])
-        if label_t_star is None:   # a "no event" segment has no t*: every step is before it
-            return valid
-        return valid & ~(t + np.arange(self.chunk_len) - label_t_star > 0)
+        return np.full_like(steps, NO_EVENT) if label_t_star is None else steps - label_t_star
+
+    def _trained(self, valid: np.ndarray, offsets_d: np.ndarray) -> np.ndarray:
+        return valid if self.post_event_actions else valid & ~(offsets_d > 0)
 
     def task_of(self, index: int) -> str:
         """The task id of example ``index``'s segment (the instruction it is shown is one of its paraphrases)."""
@@ -246,9 +248,7 @@ class CropDataset(torch.utils.data.Dataset):
             raise ShardError(f"{self.folder.path(seg['shard'])}: sample {seg['key']}: frames.jpgs: corrupt data "
                              f"({err})") from err
         button_ids, mouse_ids, valid = self.action_targets(index)
-        steps = t + np.arange(self.chunk_len)
-        label_t_star = self.label_t_star(index, meta)
-        offsets_d = np.full_like(steps, NO_EVENT) if label_t_star is None else steps - label_t_star
+        offsets_d = self.label_offsets(index)
         task = get_task(meta["task"])
         choice = zlib.crc32(f"{self.seed}/{s}/{t}".encode()) % len(task.instructions)
         return {
@@ -259,5 +259,5 @@ class CropDataset(torch.utils.data.Dataset):
             "bpt_ids": self.vocab.labels(offsets_d),
             "event_offset": offsets_d,
             "step_mask": valid,
-            "action_mask": self._trained(index, valid),
+            "action_mask": self._trained(valid, offsets_d),
         }

@@ -87,7 +87,8 @@ def done_marker(out: Path, stage: str) -> Path:
     return out / stage / ".done"
 
 
-def _now() -> str:
+def utc_now() -> str:
+    """The current UTC time as the markers write it (ISO 8601, seconds, Z)."""
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
@@ -135,9 +136,9 @@ def run_stage(out: Path, stage: str, body: Callable[[], tuple[list[list[str]], d
         print(f"== {stage}: done ({record.seconds:.1f}s when run), skipped", flush=True)
         return record.as_run()
     print(f"== {stage}", flush=True)
-    start, started_at = time.perf_counter(), _now()
+    start, started_at = time.perf_counter(), utc_now()
     commands, summary = body()
-    record = StageRecord(stage, [" ".join(c) for c in commands], started_at, _now(),
+    record = StageRecord(stage, [" ".join(c) for c in commands], started_at, utc_now(),
                          round(time.perf_counter() - start, 2), summary, skipped=False)
     atomic_write_text(marker, json.dumps(record.to_json(), indent=1))
     print(f"   {stage} done in {record.seconds:.1f}s", flush=True)

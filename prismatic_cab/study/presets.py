@@ -17,15 +17,17 @@ under which this stack's detector and policy did best on held-out banks (docs/re
 seventh sessions): the paper's event-centred crops of 96 noise-0.1 expert episodes per task whose lines hold the
 expert's intended actions and whose expert acts on what the frames show (``--labels intended --view observable``), the
 action targets after t* masked (``--data.post_event_actions false``: those steps still train the completion head), the
-vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``); 3000 steps of
+vision tower trained, lr 3e-3 (``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING`` / ``POST_EVENT_MASKED``); 6000 steps of
 global batch 16 per training (2 ranks x 8, data loaded in each rank's own process, as in the seventh session's rows;
 the full run measured 60-75 samples/s this way against 57 for the learn preset's loader worker per rank, a different
-config, so no gain is claimed) with 5 dev passes of 512 held-out examples; a 2-setting select sweep of CaB-When (4
-stacked frames / one frame; the winner's run is the study's cab_when, its overrides every training's); banks of 6
-episodes per task at the full 600 horizon (48 per split) drawn from 9 noised experts (noise 0 .. 0.4) and the six
-exports; E2 on 4 composites whose subtasks are all trained x 2 episodes at the full 1800 horizon (learned and scripted
-control); learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10
-points), learned-control actions decoded greedily (BPT tokens sampled); bootstrap 2000. The paper uses 50 episodes per
+config, so no gain is claimed; 6000 and not the published study's 3000 because its dev curves still rose at 3000 and
+8 tasks at 3000 steps gave each task half the steps of the 4-task rows that reached test step AUROC 0.84) with 5 dev
+passes of 512 held-out examples; a 2-setting select sweep of CaB-When (2 stacked frames / one frame; the winner's run
+is the study's cab_when, its overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per
+split) drawn from 6 noised experts (noise 0 .. 0.5) and the six exports; E2 on 4 composites whose subtasks are all
+trained x 2 episodes at the full 1800 horizon (learned and scripted control); learned-control Single-SR over the 8
+trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10 points), learned-control actions decoded greedily
+(BPT tokens sampled); bootstrap 2000. The paper uses 50 episodes per
 task and a pretrained 3B model. The bank-shaped data of the earlier ``full`` (full-horizon recordings, no-event
 segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
@@ -149,20 +151,23 @@ class StudyPreset:
         return asdict(self)
 
 
-#: the select stage's settings of the sweep method (CaB-When): 4 stacked frames (the configs') and one frame (the
-#: current frame only; in the seventh session's rows it lifted Single-SR 14/64 -> 18/64 but lowered test step AUROC
-#: 0.840 -> 0.797, so the select stage decides it by dev step AP). Same data, steps and seed; the vision tower is
+#: the select stage's settings of the sweep method (CaB-When): 2 stacked frames (the frame before shows what changed
+#: at t*: a block vanishing, an item appearing) and one frame (the current frame only). The published 3000-step study
+#: swept 4 frames vs 1 and one frame won on dev step AP (0.093 vs 0.082) at 2.3x the samples/s, so 4 frames is no
+#: longer swept; the select stage decides 2 vs 1 by dev step AP. Same data, steps and seed; the vision tower is
 #: trained in both (``LEARNING_TRAINING``: a frozen random tower lost on every held-out curve measured).
 FULL_SWEEP = (
-    ("frames4", ("--model.num_frames", "4")),
+    ("frames2", ("--model.num_frames", "2")),
     ("frames1", ("--model.num_frames", "1")),
 )
 #: the study's 8 tasks, 2 per group
 FULL_TASKS = ("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log", "mine:iron_ore",
               "smelt:iron_ingot", "smelt:cooked_beef")
-#: noised experts of the banks' behaviour pool beside the six exports: 9 of 15 draws, so that with trained policies
-#: that rarely succeed about half of a bank's episodes still hold an event (the paper's banks: about half succeed)
-FULL_BANK_EXPERTS = tuple(f"expert:{k / 20:g}" for k in range(9))    # noise 0, 0.05, ..., 0.4
+#: noised experts of the banks' behaviour pool beside the six exports: 6 of 12 draws (an equal mixture of experts and
+#: policies). Measured on the published study's exports (docs/results/testbed_sweep/full8/pool/): with noise 0 .. 0.5
+#: the banks hold 58% events (always-fire F1 73.7) against 71% (82.9) for the earlier 9 levels 0 .. 0.4 + the exports
+#: -- nearer the paper's "about half the episodes succeed"
+FULL_BANK_EXPERTS = tuple(f"expert:{k / 10:g}" for k in range(6))    # noise 0, 0.1, ..., 0.5
 #: issue 18's data flags, shaped like a bank: every recording runs the full 600 steps (the post-event stretch a
 #: bank scores), decision steps over the whole episode, and a recording without an event of the built tasks
 #: kept as 4 "no event" segments (shards built for the preset's tasks only)
@@ -208,7 +213,7 @@ PRESETS: dict[str, StudyPreset] = {
         ablations=(("K40", ("--model.completion.K", "40")),)),
     "full": StudyPreset(
         name="full", tasks=FULL_TASKS,
-        train_episodes_per_task=96, train_noise=0.1, data_seed=0, max_steps=3000, save_interval=1000,
+        train_episodes_per_task=96, train_noise=0.1, data_seed=0, max_steps=6000, save_interval=1000,
         global_batch_size=16,
         per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=0, bank_episodes_per_task=6,
         bank_horizon=0, bank_experts=FULL_BANK_EXPERTS, bootstrap=2000,

@@ -32,10 +32,10 @@ task and a pretrained 3B model. The bank-shaped data of the earlier ``full`` (fu
 segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
-testbed configs' backbone, 4 tasks x 64 noised-expert episodes (intended labels), 1500 steps of 16 at lr 3e-3 with
-dev curves, dev/test banks of 6 episodes per task at T_max, E1 against the constant control, Single-SR of both
-policies (4 tasks x 8 episodes, greedy actions). Fields it does not use
-(E2, select, scripted) are set but never read.
+testbed configs' backbone, 4 tasks x 64 noised-expert episodes (intended labels, the observable expert), 1500 steps
+of 16 at lr 3e-3 (action targets after t* masked, as ``full``) with dev curves, dev/test banks of 6 episodes per
+task at T_max, E1 against the constant control, Single-SR of both policies (4 tasks x 8 episodes, greedy actions).
+Fields it does not use (E2, select, scripted) are set but never read.
 
 ``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and scheduled
 sampling p = 0.5 (the main cab run is the K = 20, a = 0 row); it shares ``full``'s folder and stages.
@@ -232,28 +232,33 @@ PRESETS: dict[str, StudyPreset] = {
 #: greedy); sized for <= 30 minutes of the 2-core box (README for the measured time). The backbone is the sweep's
 #: choice at equal minutes (``vla_scripts/sweep_testbed.py``: the tiny model with 4x the data beat the testbed
 #: backbone there); ``paligemma-testbed`` is ``("--model.backbone.type", "paligemma-testbed")`` with
-#: ``frame_size=112``. The training recipe is ``LEARNING_RECORDINGS`` / ``LEARNING_TRAINING``.
+#: ``frame_size=112``. The training recipe is the ``full`` preset's: ``LEARNING_RECORDINGS`` +
+#: ``OBSERVABLE_RECORDINGS``, ``LEARNING_TRAINING`` + ``POST_EVENT_MASKED``, data loaded in the trainer processes
+#: (``loader_workers`` 0).
 PRESETS["learn"] = StudyPreset(
     name="learn", tasks=("craft:crafting_table", "combat:cow", "mine:oak_log", "smelt:cooked_beef"),
     train_episodes_per_task=64, train_noise=0.1, data_seed=0, max_steps=1500, save_interval=500, global_batch_size=16,
-    per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=1, bank_episodes_per_task=6, bank_horizon=0,
+    per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=0, bank_episodes_per_task=6, bank_horizon=0,
     bank_experts=("expert:0.1", "expert:0.4"), bootstrap=1000, e2_composites=("mine:oak_log+craft:crafting_table",),
     e2_episodes_per_task=1, e2_horizon=0, workers=2, sweep=(("testbed", ()),), select_bank_episodes_per_task=1,
     e2_single_episodes_per_task=8, e2_single_tasks=("craft:crafting_table", "combat:cow", "mine:oak_log",
                                                     "smelt:cooked_beef"),
-    scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6, dev_examples=256, train_extra=LEARNING_TRAINING,
-    frame_size=224, pipeline="learn", record_extra=LEARNING_RECORDINGS, e2_greedy_actions=True)
+    scripted_noise=0.1, dev_episodes_per_task=6, dev_passes=6, dev_examples=256,
+    train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED), frame_size=224, pipeline="learn",
+    record_extra=LEARNING_RECORDINGS + OBSERVABLE_RECORDINGS, e2_greedy_actions=True)
 
 
 #: issue 18's data lever as its own row: training and dev data shaped like the evaluation banks -- every episode
 #: recorded for the full 600 steps (the post-event stretch a bank scores), decision steps over the whole episode
 #: (pre_event / post_buffer 600), noise levels 0.1 and 0.4 (the banks' expert pool; 0.4 fails often) and the
 #: failures kept as "no event" segments for each of the preset's tasks (shards built for those tasks only; the default
-#: builds every registered task's events). Half the episodes per level so the data stage stays short.
+#: builds every registered task's events). Half the episodes per level so the data stage stays short. Its recipe stays
+#: the one it was measured with (docs/results/testbed_sweep.md): privileged expert, action targets after t* trained,
+#: one loader worker per rank.
 PRESETS["learn_bank_like"] = replace(
     PRESETS["learn"], name="learn_bank_like", train_episodes_per_task=32, extra_train_noise=(0.4,),
     dev_episodes_per_task=4, record_extra=BANK_LIKE_RECORDINGS + LEARNING_RECORDINGS,
-    shards_extra=bank_like_shards(PRESETS["learn"].tasks))
+    shards_extra=bank_like_shards(PRESETS["learn"].tasks), train_extra=LEARNING_TRAINING, loader_workers=1)
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),

@@ -53,3 +53,44 @@ def test_score_regions_by_task_gives_each_task_its_own_ranking(tmp_path, capsys)
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert [x.get("task") for x in lines] == [None, "craft:stick", "mine:oak_log"]
     assert "step_auroc" not in script.main(["--scores", str(path)])["m"]   # off by default: one line per method
+
+
+def test_no_event_steps_are_split_by_their_source():
+    """Window steps (score 1) rank against each source's no-event steps on its own: above one, below the other."""
+    from prismatic_cab.eval.core.step_regions import no_event_by_source
+    event = np.concatenate([np.zeros(30), np.ones(41), np.zeros(129)])         # t* = 50, length 200
+    quiet, loud = np.zeros(100), np.full(100, 2.0)
+    out = no_event_by_source([event, quiet, loud, quiet], [50, None, None, None], ["a", "expert/mine", "export/craft",
+                                                                                  "expert/mine"])
+    assert set(out) == {"expert/mine", "export/craft"}          # an event episode's source has no no-event steps
+    assert out["expert/mine"] == {"episodes": 2, "steps": 200, "mean_score": 0.0, "auroc_vs_window": 1.0}
+    assert out["export/craft"]["auroc_vs_window"] == 0.0 and out["export/craft"]["mean_score"] == 2.0
+    with pytest.raises(ValueError, match="2 score streams, 2 t\\* values and 1 sources"):
+        no_event_by_source([quiet, quiet], [None, None], ["a"])
+
+
+def test_score_regions_reads_the_sources_from_the_bank(tmp_path):
+    import importlib.util
+    import json
+
+    from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
+    spec = importlib.util.spec_from_file_location("score_regions", "vla_scripts/score_regions.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    event = np.concatenate([np.zeros(30), np.ones(41), np.zeros(129)])
+    episodes = [("test/craft-stick-0000", "expert:0.1", 50, event), ("test/craft-stick-0001", "export:/x/cab", None,
+                                                                     np.full(200, 2.0)),
+                ("test/craft-stick-0002", "expert:0.5", None, np.zeros(200))]
+    bank = tmp_path / "bank"
+    bank.mkdir()
+    (bank / "bank.json").write_text(json.dumps({"split": "test", "episodes": [
+        {"recording": r, "task": "craft:stick", "instruction": "Craft sticks.", "seed": i, "behaviour": b,
+         "t_star": t, "length": 200} for i, (r, b, t, _) in enumerate(episodes)]}))
+    scores = write_scores(tmp_path / "s.jsonl", [ScoreRecord("m", r, "craft:stick", t, s) for r, _, t, s in episodes])
+    out = script.main(["--scores", str(scores), "--bank", str(bank)])
+    assert out["m|no_event:export/craft"]["auroc_vs_window"] == 0.0
+    assert out["m|no_event:expert/craft"]["auroc_vs_window"] == 1.0
+    other = write_scores(tmp_path / "o.jsonl", [ScoreRecord("m", "test/mine-oak_log-0000", "mine:oak_log", None,
+                                                            np.zeros(10))])
+    with pytest.raises(ValueError, match="1 scored episode\\(s\\) are not in .*mine-oak_log-0000"):
+        script.main(["--scores", str(other), "--bank", str(bank)])

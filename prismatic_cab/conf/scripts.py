@@ -170,6 +170,7 @@ class ScoreRegionsConfig:
     scores: str = ""                     # an E1 score file (JSON lines, .jsonl or .jsonl.gz)
     methods: list[str] = field(default_factory=list)  # methods to report; empty = every method in the file
     by_task: bool = False                # also one line per (method, task): a global theta meets every task's scale
+    bank: str = ""                       # the scores' bank: also split the no-event steps by behaviour kind and group
 
     def __post_init__(self) -> None:
         require(bool(self.scores), "scores", "an E1 score file", self.scores)

@@ -5,6 +5,8 @@ steps long before the event (the model fires early), steps after the window (it 
 is past: a post-event stretch the training crops never showed), and every step of an episode without the
 event (it fires on activity that never completes). One AUROC per kind, and the mean score per region, say
 which lever to pull. Regions use the E1 window |t - t*| <= Delta; AUROC counts ties one half (``util.ranking``).
+``no_event_by_source`` splits the no-event steps once more, by where their episodes came from (a bank's behaviour
+kind and task group): a pooled no-event AUROC hides that a detector fires on one behaviour only.
 """
 
 from __future__ import annotations
@@ -49,4 +51,24 @@ def region_summary(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], 
             both = np.concatenate([window, part])
             labels = np.concatenate([np.ones(window.size, bool), np.zeros(part.size, bool)])
             out[f"auroc_vs_{name}"] = nan_to_none(auroc(both, labels))
+    return out
+
+
+def no_event_by_source(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], sources: Sequence[str],
+                       delta: int = DELTA) -> dict:
+    """``{source: {"episodes", "steps", "mean_score", "auroc_vs_window"}}``: the window steps of every event episode
+    ranked against the steps of each source's no-event episodes (``sources[i]`` names episode i's source)."""
+    if not len(scores) == len(t_stars) == len(sources):
+        raise ValueError(f"{len(scores)} score streams, {len(t_stars)} t* values and {len(sources)} sources")
+    values = [np.asarray(s, dtype=np.float64).reshape(-1) for s in scores]
+    window = [v[step_regions(v.size, t, delta) == REGIONS.index("window")] for v, t in zip(values, t_stars)]
+    window = np.concatenate(window) if window else np.zeros(0)
+    out = {}
+    for source in sorted({src for src, t in zip(sources, t_stars) if t is None}):
+        part = [v for v, t, src in zip(values, t_stars, sources) if t is None and src == source]
+        steps = np.concatenate(part)
+        both = np.concatenate([window, steps])
+        labels = np.concatenate([np.ones(window.size, bool), np.zeros(steps.size, bool)])
+        out[source] = {"episodes": len(part), "steps": int(steps.size), "mean_score": nan_to_none(float(steps.mean())),
+                       "auroc_vs_window": nan_to_none(auroc(both, labels)) if window.size else None}
     return out

@@ -240,6 +240,40 @@ def test_no_event_segments_cover_eventless_recordings_and_label_every_step_no_ev
     assert (jittered[i]["event_offset"] == NO_EVENT).all()
 
 
+def test_recorded_negative_tasks_give_a_failing_rollout_one_segment_under_its_own_instruction(tmp_path):
+    """crop.negative_tasks "recorded": an eventless rollout's one "no event" segment is for the task its
+    ``.episode.json`` sidecar names (not N hashed tasks); no sidecar, or a task not built -> no segment, counted."""
+    import json
+
+    from prismatic_cab.data.vpt import RecordingError
+
+    table = "minecraft.craft_item:minecraft.crafting_table"
+    tasks = ["mine:oak_log", "craft:crafting_table"]
+    for i, task in enumerate(["craft:crafting_table", "mine:iron_ore", None, "mine:oak_log"]):
+        name = f"rollout{i}"
+        write_synthetic_recording(tmp_path / "rec", SyntheticSpec(name, num_lines=40, seed=i, increments={table: []}))
+        if task is not None:
+            (tmp_path / "rec" / f"{name}.episode.json").write_text(json.dumps({"task": task, "t_star": None}))
+    crop = CropConfig(pre_event=10, negatives_per_recording=1, negative_tasks="recorded")
+    built = build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "shards"), tasks=tasks,
+                                           dev_fraction=0, test_fraction=0, crop=crop), progress=False)
+    assert built["counts"]["no_event_segments_per_task"] == {"craft:crafting_table": 1, "mine:oak_log": 1}
+    assert built["counts"]["eventless_without_recorded_task"] == 2
+    segments = dataset(tmp_path / "shards").segments
+    assert sorted((s["meta"]["recording"], s["meta"]["task"]) for s in segments) == \
+        [("rollout0", "craft:crafting_table"), ("rollout3", "mine:oak_log")]
+    hashed = build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "hashed"), tasks=tasks,
+                                            dev_fraction=0, test_fraction=0,
+                                            crop=CropConfig(pre_event=10, negatives_per_recording=1)), progress=False)
+    assert sum(hashed["counts"]["no_event_segments_per_task"].values()) == 4     # every eventless recording
+    with pytest.raises(ValueError, match="crop.negatives_per_recording.*1 with crop.negative_tasks 'recorded'"):
+        CropConfig(negatives_per_recording=2, negative_tasks="recorded")
+    (tmp_path / "rec" / "rollout2.episode.json").write_text("[]")
+    with pytest.raises(RecordingError, match="rollout2.episode.json: expected a JSON object with a 'task' field"):
+        build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "bad"), tasks=tasks,
+                                       dev_fraction=0, test_fraction=0, crop=crop), progress=False)
+
+
 def test_window_repeat_lists_in_window_examples_r_times_and_nothing_else(shards):
     """data.window_repeat (issue 18's class-balance flag): examples whose position-0 label is in the BPT window
     appear r times, every other example once; 1 (the default) is the plain list."""

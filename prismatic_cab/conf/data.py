@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from prismatic_cab.conf.validation import require
+from prismatic_cab.conf.validation import require, require_choice
+
+NEGATIVE_TASKS = ("hashed", "recorded")   # crop.negative_tasks
 
 
 @dataclass
@@ -18,6 +20,10 @@ class CropConfig:
     # whole-recording segments labelled "no event" (d = NO_EVENT: out of window everywhere) for up to this many
     # of the built tasks (chosen per recording by a hash), so training sees episodes where the event never comes
     negatives_per_recording: int = 0
+    # which tasks those segments are for: "hashed" (N of the built tasks by a hash of (recording, task)) or
+    # "recorded" (the task a rollout was recorded for, from its <recording>.episode.json sidecar; N must be 1):
+    # a failing rollout is a negative of its own instruction, not of one it never acted on
+    negative_tasks: str = "hashed"
 
     def __post_init__(self) -> None:
         for name in ("pre_event", "bpt_window", "post_buffer", "context_frames", "chunk_len",
@@ -26,6 +32,10 @@ class CropConfig:
             require(isinstance(value, int) and value >= 0, f"crop.{name}", "an integer >= 0", value)
         require(self.context_frames >= 1 and self.chunk_len >= 1, "crop.context_frames/chunk_len", ">= 1",
                 (self.context_frames, self.chunk_len))
+        require_choice(self.negative_tasks, "crop.negative_tasks", NEGATIVE_TASKS)
+        require(self.negative_tasks != "recorded" or self.negatives_per_recording == 1, "crop.negatives_per_recording",
+                "1 with crop.negative_tasks 'recorded' (a rollout was recorded for one task)",
+                self.negatives_per_recording)
 
 
 @dataclass

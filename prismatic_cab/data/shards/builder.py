@@ -6,8 +6,10 @@ parallel, one shard per group of recordings. A shard counts as finished only whe
 index both carry final names, so a rerun keeps finished shards and redoes the rest; the manifest
 is rewritten from the shard indexes at the end. With ``crop.negatives_per_recording`` N > 0 (issue 18's
 flag) a recording with no event of any built task also yields N whole-recording "no event" segments (t* null),
-for N of the built tasks chosen by a hash of (recording, task). Bad recordings are skipped with a reason naming
-the file (``--strict`` fails fast instead).
+for N of the built tasks chosen by a hash of (recording, task), or (``crop.negative_tasks`` "recorded") one segment
+for the task a rollout was recorded for, read from its ``.episode.json`` sidecar (the manifest counts the eventless
+recordings without one, or whose task is not built: ``eventless_without_recorded_task``). Bad recordings are
+skipped with a reason naming the file (``--strict`` fails fast instead).
 
 A rerun only resumes what it started: ``build.json`` records the settings *and* the inputs
 (every recording's name and file sizes), and a rerun whose settings or recordings differ is
@@ -34,7 +36,7 @@ from prismatic_cab.conf.data import BuildShardsConfig
 from prismatic_cab.data.crops import Crop, event_crop, negative_crop
 from prismatic_cab.data.events import Event, resolve_events
 from prismatic_cab.data.shards.format import ShardWriter, encode_jpegs
-from prismatic_cab.data.shards.scan import find_recordings, recording_paths, scan_recording
+from prismatic_cab.data.shards.scan import find_recordings, recorded_task, recording_paths, scan_recording
 from prismatic_cab.data.tasks import get_task, resolve_tasks
 from prismatic_cab.data.vpt import RecordingError, decode_frames, jsonl_to_actions, read_jsonl
 from prismatic_cab.util.io import atomic_write_json
@@ -155,12 +157,16 @@ def _write_job(args):
     return shard_name
 
 
-def negative_tasks(recordings: list[str], with_events: set[str], task_ids: list[str], per_recording: int
-                   ) -> dict[str, list[str]]:
+def negative_tasks(recordings: list[str], with_events: set[str], task_ids: list[str], per_recording: int,
+                   recorded: dict[str, str | None] | None = None) -> dict[str, list[str]]:
     """Recording -> the tasks of its "no event" segments: for each recording without any event, the first
-    ``per_recording`` built tasks in the order of a hash of (recording, task) (deterministic, no RNG state)."""
+    ``per_recording`` built tasks in the order of a hash of (recording, task) (deterministic, no RNG state); with
+    ``recorded`` (recording -> the task it was recorded for, ``crop.negative_tasks`` "recorded"), that task alone,
+    for the recordings whose task is a built one."""
     if per_recording == 0:
         return {}
+    if recorded is not None:
+        return {r: [recorded[r]] for r in recordings if r not in with_events and recorded.get(r) in task_ids}
     def rank(recording: str, task: str) -> bytes:
         return hashlib.blake2b(f"{recording}|{task}".encode(), digest_size=8).digest()
     return {r: sorted(task_ids, key=lambda t: rank(r, t))[:per_recording] for r in recordings if r not in with_events}
@@ -232,8 +238,10 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
         for e in events:
             by_recording.setdefault(e.recording, []).append(asdict(e))
         splits = {s.recording: split_of(s.recording, cfg) for s in scans}
+        recorded = {s.recording: recorded_task(root, s.recording) for s in scans} \
+            if cfg.crop.negative_tasks == "recorded" and cfg.crop.negatives_per_recording else None
         negatives = negative_tasks([s.recording for s in scans], set(by_recording), [t.task_id for t in tasks],
-                                   cfg.crop.negatives_per_recording)
+                                   cfg.crop.negatives_per_recording, recorded)
         with_segments = sorted(set(by_recording) | set(negatives))
         groups = [with_segments[i:i + cfg.recordings_per_shard] for i in range(0, len(with_segments),
                                                                                cfg.recordings_per_shard)]
@@ -251,6 +259,9 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
             pool.close()
             pool.join()
     manifest = _manifest(out, [f"shard-{i:06d}.tar" for i in range(len(groups))], skipped, splits, settings)
+    if recorded is not None:   # eventless recordings that gave no negative: no sidecar, or a task not built
+        manifest["counts"]["eventless_without_recorded_task"] = sum(
+            1 for s in scans if s.recording not in by_recording and s.recording not in negatives)
     atomic_write_json(out / "manifest.json", manifest)
     return manifest
 

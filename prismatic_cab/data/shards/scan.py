@@ -6,6 +6,7 @@ segments of a session. A recording that cannot be used raises ``RecordingError``
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,25 @@ class RecordingScan:
 
 def recording_paths(root: Path, recording: str) -> tuple[Path, Path]:
     return root / f"{recording}.jsonl", root / f"{recording}.mp4"
+
+
+#: a recorded rollout's record beside its recording (``eval.closed_loop.recorded`` writes it: the task the episode
+#: was rolled out for, its seed and t*); ``<recording><EPISODE_SIDECAR>``
+EPISODE_SIDECAR = ".episode.json"
+
+
+def recorded_task(root: Path, recording: str) -> str | None:
+    """The task a rollout was recorded for (its sidecar's ``task``), or None for a recording without a sidecar."""
+    path = root / f"{recording}{EPISODE_SIDECAR}"
+    if not path.is_file():
+        return None
+    try:
+        task = json.loads(path.read_text()).get("task")
+    except (json.JSONDecodeError, AttributeError):
+        raise RecordingError(path, "expected a JSON object with a 'task' field") from None
+    if not isinstance(task, str):
+        raise RecordingError(path, f"field 'task': expected a task id string, got {task!r}")
+    return task
 
 
 def find_recordings(root: Path) -> list[str]:

@@ -12,13 +12,14 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+from prismatic_cab.data.shards.scan import EPISODE_SIDECAR
 from prismatic_cab.eval.closed_loop.envs import TestbedEnv
 from prismatic_cab.util.io import atomic_write_json
 
 
 def sidecar(out: Path, recording: str) -> Path:
     """The file that marks an episode of ``out`` done (its record)."""
-    return Path(out) / f"{recording}.episode.json"
+    return Path(out) / f"{recording}{EPISODE_SIDECAR}"
 
 
 def check_settings(path: Path, settings: dict, what: str) -> None:

@@ -26,13 +26,13 @@ def policy(tmp_path_factory):
     return EvalPolicy.load(make_export(tmp_path_factory.mktemp("exports") / "how_off", tiny_config("how-off"), 3))
 
 
-def _record(policy, out, seed=SEED, **kwargs) -> list[dict]:
-    """One episode recorded to ``out``; returns its jsonl lines."""
+def _record(policy, out, seed=SEED, sample_seed=1, **kwargs) -> list[dict]:
+    """One episode recorded to ``out`` (the policy's draws seeded by ``sample_seed``); returns its jsonl lines."""
     def make_env(spec):
         env = TestbedEnv(spec.tasks, max_steps=HORIZON)
         env.record_to(out, "ep")
         return env
-    run_episodes(policy, [EpisodeSpec("ep", (TASK,), seed)], make_env, seed=1, batch_size=1,
+    run_episodes(policy, [EpisodeSpec("ep", (TASK,), seed)], make_env, seed=sample_seed, batch_size=1,
                  on_done=lambda result, env: env.close(), **kwargs)
     return [json.loads(line) for line in (out / "ep.jsonl").read_text().splitlines()]
 
@@ -126,3 +126,21 @@ def test_a_stop_mid_rollout_drops_the_unpublished_recordings_and_the_rerun_resum
     monkeypatch.undo()
     summary = record_dagger(out, policy.export_dir, [TASK], 2, seed=101, horizon=HORIZON)
     assert len(summary["episodes"]) == 2 and len(list(out.glob("*.mp4"))) == 2
+
+
+def test_executed_labels_record_the_policys_own_episode(policy, tmp_path):
+    """labels "executed": no expert is asked, every line is what the policy did (a bank's kind of episode)."""
+    record_dagger(tmp_path / "own", policy.export_dir, [TASK], 1, seed=100, horizon=HORIZON, labels="executed")
+    own = [json.loads(x) for x in (tmp_path / "own" / "mine-oak_log-d100-0000.jsonl").read_text().splitlines()]
+    plain = _record(policy, tmp_path / "plain", seed=100 * 100_000, sample_seed=100)   # record_dagger's draws
+    labelled = [json.loads(x) for x in
+                (record_dagger(tmp_path / "dagger", policy.export_dir, [TASK], 1, seed=100, horizon=HORIZON) and
+                 (tmp_path / "dagger" / "mine-oak_log-d100-0000.jsonl").read_text().splitlines())]
+    assert [{k: x[k] for k in STATE + ACTION} for x in own] == [{k: x[k] for k in STATE + ACTION} for x in plain]
+    assert [{k: x[k] for k in STATE} for x in labelled] == [{k: x[k] for k in STATE} for x in own]   # same episode
+    assert [x["mouse"] for x in labelled] != [x["mouse"] for x in own]     # ... whose expert labels differ
+    with pytest.raises(ValueError, match="expert_share: expected 0 with labels 'executed'"):
+        record_dagger(tmp_path / "x", policy.export_dir, [TASK], 1, seed=100, horizon=HORIZON, labels="executed",
+                      expert_share=0.5)
+    with pytest.raises(ValueError, match="labels: expected one of"):
+        record_dagger(tmp_path / "y", policy.export_dir, [TASK], 1, seed=100, horizon=HORIZON, labels="steady")

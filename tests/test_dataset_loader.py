@@ -368,6 +368,29 @@ def test_post_event_actions_false_masks_the_action_targets_after_t_star_only(sha
     assert masked > 0
 
 
+def test_no_event_actions_false_masks_every_action_target_of_a_no_event_segment_only(tmp_path):
+    """data.no_event_actions (issue 18's flag): false masks the actions of "no event" segments (a policy's own
+    failing rollout is not imitated) and nothing of an event crop; the completion labels stay."""
+    table = "minecraft.craft_item:minecraft.crafting_table"
+    write_synthetic_recording(tmp_path / "rec", SyntheticSpec("with_event", num_lines=50, increments={LOG: [30]}))
+    write_synthetic_recording(tmp_path / "rec", SyntheticSpec("eventless", num_lines=40, increments={table: []}))
+    build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "shards"),
+                                   tasks=["mine:oak_log"], dev_fraction=0, test_fraction=0,
+                                   crop=CropConfig(pre_event=10, negatives_per_recording=1)), progress=False)
+    plain, masked = dataset(tmp_path / "shards"), dataset(tmp_path / "shards", no_event_actions=False)
+    seen = {True: 0, False: 0}
+    for i, (s, _t) in enumerate(plain.examples):
+        a, b = plain[i], masked[i]
+        no_event = plain.segments[s]["meta"]["t_star"] is None
+        assert np.array_equal(a["action_mask"], a["step_mask"])
+        assert np.array_equal(b["action_mask"], np.zeros_like(a["step_mask"]) if no_event else a["step_mask"])
+        assert np.array_equal(masked.trained_action_targets(i)[2], b["action_mask"])
+        for key in ("button_ids", "mouse_ids", "bpt_ids", "event_offset", "step_mask"):
+            assert np.array_equal(a[key], b[key]), key
+        seen[no_event] += 1
+    assert seen[True] > 0 and seen[False] > 0
+
+
 def test_history_dropout_shows_the_current_frame_in_every_slot_and_keeps_the_labels(shards):
     """data.history_dropout (issue 18's copycat flag): a seeded share of the examples shows frame t in all F slots,
     the others their plain stack; labels never change and the draw is a function of (seed, index)."""

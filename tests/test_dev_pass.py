@@ -78,9 +78,10 @@ def test_the_dev_pass_counts_the_action_targets_the_loss_trains_on(demo_shards, 
     """With data.post_event_actions false the steps after t* are no action targets in training; the dev pass's
     button loss, its controls and its button accuracy leave them out too (the dev dataset takes the flag)."""
     masked = in_process(demo_shards, tmp_path / "masked", dev_shards=dev_shards, max_steps=1, dev_examples=24,
-                        **{"data.post_event_actions": "false"})
+                        **{"data.post_event_actions": "false", "data.no_event_actions": "false"})
     dataset, indices = masked.dev.dataset, masked.dev.indices
-    assert not dataset.post_event_actions
+    assert not dataset.post_event_actions and not dataset.no_event_actions
+    assert not masked.loader.dataset.post_event_actions and not masked.loader.dataset.no_event_actions  # training too
     after = sum(int((dataset.action_targets(int(i))[2] & ~dataset.trained_action_targets(int(i))[2]).sum())
                 for i in indices)
     assert after > 0   # the dev examples hold post-event steps, so the two definitions differ here

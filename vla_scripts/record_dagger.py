@@ -27,7 +27,8 @@ def main(argv: Sequence[str]) -> dict:
     summary = record_dagger(cfg.out, cfg.export, cfg.tasks, cfg.episodes_per_task, cfg.seed,
                             expert_share=cfg.expert_share, label_noise=cfg.label_noise, horizon=cfg.horizon or None,
                             stride=cfg.stride, batch_size=cfg.batch_size, greedy=cfg.greedy,
-                            greedy_actions=cfg.greedy_actions, view=cfg.view, progress=sys.stderr.isatty())
+                            greedy_actions=cfg.greedy_actions, view=cfg.view, labels=cfg.labels,
+                            progress=sys.stderr.isatty())
     print(json.dumps({k: summary[k] for k in ("success_rate", "executed_expert_share")}
                      | {"out": cfg.out, "episodes": len(summary["episodes"])}))
     return summary

@@ -92,6 +92,10 @@ class DataConfig:
     # issue 18's flag (true = the paper's design): false masks the action targets of steps after t* (the completion
     # head still trains on them), so the policy does not learn the expert's after-completion wandering
     post_event_actions: bool = True
+    # issue 18's flag (true = every step's actions are targets): false masks the action targets of every step of a
+    # "no event" segment (crop.negatives_per_recording), so a policy's failing rollout recorded with its executed
+    # actions trains the completion head only
+    no_event_actions: bool = True
 
     def __post_init__(self) -> None:
         require(self.split in ("train", "dev", "test"), "data.split", "one of ['train', 'dev', 'test']", self.split)

@@ -80,11 +80,15 @@ class RecordDaggerConfig:
     greedy: bool = False                  # argmax the policy's tokens instead of sampling
     greedy_actions: bool = False          # argmax the actions only (a How-ON BPT token still sampled)
     view: str = "privileged"              # privileged | observable: the labelling expert's view (make_demo_data)
+    labels: str = "expert"                # expert: lines hold the expert's labels; executed: the policy's own actions
 
     def __post_init__(self) -> None:
         require(bool(self.out), "out", "an output folder", self.out)
         require(bool(self.export), "export", "an export folder", self.export)
         require_choice(self.view, "view", EXPERT_VIEWS)
+        require_choice(self.labels, "labels", ("expert", "executed"))
+        require(self.labels == "expert" or self.expert_share == 0.0, "expert_share",
+                "0 with labels 'executed' (no expert acts)", self.expert_share)
         require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)
         require(self.episodes_per_task >= 1, "episodes_per_task", "an integer >= 1", self.episodes_per_task)
         require(self.seed >= 0, "seed", "an integer >= 0", self.seed)

@@ -22,7 +22,10 @@ probability p drawn from (seed, i) alone, frame t in all F slots: a stack withou
 copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). With
 ``post_event_actions`` false (issue 18's flag) the action targets of steps after the (label) t* are masked out
 (``action_mask``): those steps still train the completion head, but the policy is not taught the expert's
-after-completion wandering, which for craft looks like its first step under the same instruction. Reads
+after-completion wandering, which for craft looks like its first step under the same instruction. With
+``no_event_actions`` false (issue 18's flag) a "no event" segment trains no action target at all: a policy's
+failing rollout recorded with its own executed actions teaches the completion head what is *not* a completion
+without teaching the policy to act that way. Reads
 use the shard indexes' byte ranges (two seeks, no tar scan), from a local folder or an fsspec URL
 (``data/shards/storage.py``); a corrupt sample raises ``ShardError`` naming the shard and the key.
 """
@@ -66,7 +69,7 @@ class CropDataset(torch.utils.data.Dataset):
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
                  rare_button_repeat: int = 1, rare_button_share: float = 0.05, change_repeat: int = 1,
-                 history_dropout: float = 0.0, post_event_actions: bool = True) -> None:
+                 history_dropout: float = 0.0, post_event_actions: bool = True, no_event_actions: bool = True) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
@@ -80,7 +83,7 @@ class CropDataset(torch.utils.data.Dataset):
         if not 0.0 <= history_dropout < 1.0:
             raise ValueError(f"data.history_dropout: expected a probability in [0, 1), got {history_dropout!r}")
         self.t_star_jitter, self.history_dropout = t_star_jitter, history_dropout
-        self.post_event_actions = post_event_actions
+        self.post_event_actions, self.no_event_actions = post_event_actions, no_event_actions
         self.folder = ShardFolder(root)
         manifest = load_manifest(root)
         if manifest["build"]["frame_size"] != frame_size:
@@ -195,7 +198,8 @@ class CropDataset(torch.utils.data.Dataset):
 
     def trained_action_targets(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``action_targets`` with the mask the loss trains on (``action_mask``): the steps after the label t*
-        dropped when ``post_event_actions`` is false. The dev pass's action controls read these, so a dev loss and
+        dropped when ``post_event_actions`` is false, every step of a "no event" segment when ``no_event_actions`` is
+        false. The dev pass's action controls read these, so a dev loss and
         its control count the same targets."""
         button_ids, mouse_ids, valid = self.action_targets(index)
         return button_ids, mouse_ids, self._trained(valid, self.label_offsets(index))
@@ -209,7 +213,8 @@ class CropDataset(torch.utils.data.Dataset):
         return np.full_like(steps, NO_EVENT) if label_t_star is None else steps - label_t_star
 
     def _trained(self, valid: np.ndarray, offsets_d: np.ndarray) -> np.ndarray:
-        return valid if self.post_event_actions else valid & ~(offsets_d > 0)
+        trained = valid if self.post_event_actions else valid & ~(offsets_d > 0)
+        return trained if self.no_event_actions else trained & (offsets_d != NO_EVENT)
 
     def task_of(self, index: int) -> str:
         """The task id of example ``index``'s segment (the instruction it is shown is one of its paraphrases)."""

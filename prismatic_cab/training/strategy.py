@@ -120,7 +120,8 @@ class TrainingStrategy(abc.ABC):
                               window_repeat=cfg.data.window_repeat, rare_button_repeat=cfg.data.rare_button_repeat,
                               rare_button_share=cfg.data.rare_button_share, change_repeat=cfg.data.change_repeat,
                               history_dropout=cfg.data.history_dropout,
-                              post_event_actions=cfg.data.post_event_actions)
+                              post_event_actions=cfg.data.post_event_actions,
+                              no_event_actions=cfg.data.no_event_actions)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)
@@ -162,7 +163,8 @@ class TrainingStrategy(abc.ABC):
         dataset = CropDataset(cfg.dev_shards, cfg.dev_split, tokenizer, cfg.model.num_frames, cfg.model.chunk_len,
                               dataset_bpt_window(cfg), cfg.model.max_text_len, cfg.model.backbone.image_size,
                               seed=cfg.seed, drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=0,
-                              post_event_actions=cfg.data.post_event_actions)
+                              post_event_actions=cfg.data.post_event_actions,
+                              no_event_actions=cfg.data.no_event_actions)
         return DevPass(cfg, self.ctx, dataset, Collator(tokenizer.pad_id), cfg.model.completion.head_id == "bpt")
 
     def release_run_dir(self) -> None:

@@ -16,9 +16,12 @@ train-split seeds (``sim.seeds``: ``base * 100000 + i``) with their own base see
 seeds by another rule (``seed * 100003 + 7k + sum(ord(task))``, the study's with seed ``data_seed`` and ``data_seed +
 1 + i``), and the two ranges interleave: the default base 100 (seeds 10,000,000 + i) is clear of every
 ``make_demo_data`` seed of base 0 .. 99 with fewer than 1,000 episodes per task (checked over every registered task);
-small bases are not. The folder is resumable: an episode is done once its ``<recording>.episode.json`` sidecar exists;
-``dagger.json`` (settings, per-episode outcome and the share of steps that executed the label) is written at the end,
-and a rerun with other settings is refused.
+small bases are not. ``labels="executed"`` asks no expert: every line holds the action the policy executed, so the
+recording is the policy's own episode as a bank would hold it (suffix inputs that explain the next frames); for "no
+event" training segments whose action targets are masked (``data.no_event_actions false``), where an expert label on
+a frame it did not cause would teach the completion head an input it never meets. The folder is resumable: an
+episode is done once its ``<recording>.episode.json`` sidecar exists; ``dagger.json`` (settings, per-episode outcome
+and the share of steps that executed the label) is written at the end, and a rerun with other settings is refused.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json
 
 SETTINGS_FILE = "dagger_settings.json"
+LABELS = ("expert", "executed")   # what a line holds: the labelling expert's action, or the policy's executed one
 SUMMARY_FILE = "dagger.json"
 
 
@@ -53,17 +57,21 @@ def plan_dagger(tasks: list[str], episodes_per_task: int, seed: int) -> list[dic
 def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episodes_per_task: int, seed: int,
                   expert_share: float = 0.0, label_noise: float = 0.0, horizon: int | None = None, stride: int = 4,
                   batch_size: int = 8, greedy: bool = False, greedy_actions: bool = False,
-                  view: str = "privileged", progress: bool = False) -> dict:
+                  view: str = "privileged", labels: str = "expert", progress: bool = False) -> dict:
     """Record (or resume) the DAgger folder ``out``; returns its summary (also ``out/dagger.json``)."""
     from prismatic_cab.eval.exported.policy import EvalPolicy
     from prismatic_cab.sim.experts import make_expert
 
     if not 0.0 <= label_noise <= 1.0:
         raise ValueError(f"label_noise: expected a level in [0, 1], got {label_noise!r}")
+    if labels not in LABELS:
+        raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
+    if labels == "executed" and expert_share != 0.0:
+        raise ValueError(f"expert_share: expected 0 with labels 'executed' (no expert acts), got {expert_share!r}")
     out = Path(out)
     settings = {"export": str(export), "tasks": list(tasks), "episodes_per_task": episodes_per_task, "seed": seed,
                 "expert_share": expert_share, "label_noise": label_noise, "horizon": horizon, "stride": stride,
-                "greedy": greedy, "greedy_actions": greedy_actions, "view": view}
+                "greedy": greedy, "greedy_actions": greedy_actions, "view": view, "labels": labels}
     plan = plan_dagger(tasks, episodes_per_task, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):
@@ -74,11 +82,12 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
             record_policy_episodes(
                 out, EvalPolicy.load(export), todo, horizon,
                 lambda job, result: {**job, "t_star": result.first_success[0], "length": result.length,
-                                     "expert_steps": result.extra["expert_steps"]},
+                                     "expert_steps": result.extra["expert_steps"] if labels == "expert" else 0},
                 switching="off", stride=stride, greedy=greedy, greedy_actions=greedy_actions, seed=seed,
                 batch_size=batch_size,
                 expert_share=expert_share, progress=progress,
-                make_labeller=lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise, view=view))
+                make_labeller=None if labels == "executed" else
+                lambda spec, env: make_expert(env.env, seed=spec.seed, noise=label_noise, view=view))
         episodes = [json.loads(sidecar(out, j["recording"]).read_text()) for j in plan]
         steps = sum(e["length"] for e in episodes)
         summary = {"settings": settings, "episodes": episodes,

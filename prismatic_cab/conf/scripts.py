@@ -62,6 +62,10 @@ class BuildBankConfig:
                 "seals the bank it writes)", self.seal)
 
 
+#: what a DAgger recording's lines hold: the labelling expert's actions, or the policy's executed ones
+DAGGER_LABELS = ("expert", "executed")
+
+
 # --- vla_scripts/record_dagger.py ---------------------------------------------------------------------------------
 @dataclass
 class RecordDaggerConfig:
@@ -86,7 +90,7 @@ class RecordDaggerConfig:
         require(bool(self.out), "out", "an output folder", self.out)
         require(bool(self.export), "export", "an export folder", self.export)
         require_choice(self.view, "view", EXPERT_VIEWS)
-        require_choice(self.labels, "labels", ("expert", "executed"))
+        require_choice(self.labels, "labels", DAGGER_LABELS)
         require(self.labels == "expert" or self.expert_share == 0.0, "expert_share",
                 "0 with labels 'executed' (no expert acts)", self.expert_share)
         require(bool(self.tasks), "tasks", "one or more single tasks", self.tasks)

@@ -166,7 +166,7 @@ def negative_tasks(recordings: list[str], with_events: set[str], task_ids: list[
     if per_recording == 0:
         return {}
     if recorded is not None:
-        return {r: [recorded[r]] for r in recordings if r not in with_events and recorded.get(r) in task_ids}
+        return {r: [recorded[r]] for r in recordings if r not in with_events and recorded[r] in task_ids}
     def rank(recording: str, task: str) -> bytes:
         return hashlib.blake2b(f"{recording}|{task}".encode(), digest_size=8).digest()
     return {r: sorted(task_ids, key=lambda t: rank(r, t))[:per_recording] for r in recordings if r not in with_events}

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prismatic_cab.conf.scripts import DAGGER_LABELS
 from prismatic_cab.data.tasks import get_task
 from prismatic_cab.eval.closed_loop.recorded import check_settings, record_policy_episodes, sidecar
 from prismatic_cab.sim.seeds import episode_seed
@@ -36,7 +37,6 @@ from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import atomic_write_json
 
 SETTINGS_FILE = "dagger_settings.json"
-LABELS = ("expert", "executed")   # what a line holds: the labelling expert's action, or the policy's executed one
 SUMMARY_FILE = "dagger.json"
 
 
@@ -64,8 +64,8 @@ def record_dagger(out: str | Path, export: str | Path, tasks: list[str], episode
 
     if not 0.0 <= label_noise <= 1.0:
         raise ValueError(f"label_noise: expected a level in [0, 1], got {label_noise!r}")
-    if labels not in LABELS:
-        raise ValueError(f"labels: expected one of {list(LABELS)}, got {labels!r}")
+    if labels not in DAGGER_LABELS:
+        raise ValueError(f"labels: expected one of {list(DAGGER_LABELS)}, got {labels!r}")
     if labels == "executed" and expert_share != 0.0:
         raise ValueError(f"expert_share: expected 0 with labels 'executed' (no expert acts), got {expert_share!r}")
     out = Path(out)

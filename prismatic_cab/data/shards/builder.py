@@ -239,7 +239,7 @@ def build_shards(cfg: BuildShardsConfig, progress: bool | None = None) -> dict:
             by_recording.setdefault(e.recording, []).append(asdict(e))
         splits = {s.recording: split_of(s.recording, cfg) for s in scans}
         recorded = {s.recording: recorded_task(root, s.recording) for s in scans} \
-            if cfg.crop.negative_tasks == "recorded" and cfg.crop.negatives_per_recording else None
+            if cfg.crop.negative_tasks == "recorded" else None   # CropConfig: "recorded" means N = 1
         negatives = negative_tasks([s.recording for s in scans], set(by_recording), [t.task_id for t in tasks],
                                    cfg.crop.negatives_per_recording, recorded)
         with_segments = sorted(set(by_recording) | set(negatives))

@@ -45,13 +45,18 @@ def region_summary(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], 
     for k, name in enumerate(REGIONS):
         part = value[region == k]
         out[name] = {"steps": int(part.size), "mean_score": nan_to_none(float(part.mean()) if part.size else np.nan)}
-        if name != "window" and (window.size == 0 or part.size == 0):
-            out[f"auroc_vs_{name}"] = None      # undefined without both kinds of step
-        elif name != "window":
-            both = np.concatenate([window, part])
-            labels = np.concatenate([np.ones(window.size, bool), np.zeros(part.size, bool)])
-            out[f"auroc_vs_{name}"] = nan_to_none(auroc(both, labels))
+        if name != "window":
+            out[f"auroc_vs_{name}"] = window_auroc(window, part)
     return out
+
+
+def window_auroc(window: np.ndarray, negatives: np.ndarray) -> float | None:
+    """AUROC of window steps against ``negatives`` (ties one half); None without both kinds of step."""
+    if window.size == 0 or negatives.size == 0:
+        return None
+    both = np.concatenate([window, negatives])
+    labels = np.concatenate([np.ones(window.size, bool), np.zeros(negatives.size, bool)])
+    return nan_to_none(auroc(both, labels))
 
 
 def no_event_by_source(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], sources: Sequence[str],
@@ -67,8 +72,6 @@ def no_event_by_source(scores: Sequence[np.ndarray], t_stars: Sequence[int | Non
     for source in sorted({src for src, t in zip(sources, t_stars) if t is None}):
         part = [v for v, t, src in zip(values, t_stars, sources) if t is None and src == source]
         steps = np.concatenate(part)
-        both = np.concatenate([window, steps])
-        labels = np.concatenate([np.ones(window.size, bool), np.zeros(steps.size, bool)])
         out[source] = {"episodes": len(part), "steps": int(steps.size), "mean_score": nan_to_none(float(steps.mean())),
-                       "auroc_vs_window": nan_to_none(auroc(both, labels)) if window.size else None}
+                       "auroc_vs_window": window_auroc(window, steps)}
     return out

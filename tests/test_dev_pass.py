@@ -11,6 +11,7 @@ import torch
 from test_training import ROOT, base_args, in_process, torchrun
 
 from prismatic_cab.completion.bpt import BPTVocab
+from prismatic_cab.models.button_heads import FactorisedButtonHead
 from prismatic_cab.training.dev_pass import action_controls, dev_example_indices, phase_of
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.util.ranking import auroc
@@ -108,6 +109,19 @@ def test_the_dev_pass_counts_the_action_targets_the_loss_trains_on(demo_shards, 
     on_trained = float((hits & trained).sum() / trained.sum())
     assert on_trained != pytest.approx(float((hits & batch.step_mask[:, 0]).sum() / batch.step_mask[:, 0].sum()))
     assert record["dev_button_acc_pos0"] == pytest.approx(on_trained, abs=1e-6)
+    # a factorised head with zero weights: P(inventory) = 1/2 and every group uniform, so its per-key mode is the null
+    # button (each group's first option) while the joint argmax would be inventory; the accuracy counts the mode
+    hidden = masked.policy.vlm.config.text_config.hidden_size
+    masked.policy.button_head = FactorisedButtonHead(hidden, masked.policy.action_tokenizer.buttons)
+    torch.nn.init.zeros_(masked.policy.button_head.proj.weight)
+    ctx = init_distributed("cpu", "gloo")
+    try:
+        record = masked.dev.run(masked.policy, 1)
+    finally:
+        ctx.teardown()
+    null = batch.button_ids[:, 0] == masked.policy.action_tokenizer.null_button_id
+    assert (null & trained).any()
+    assert record["dev_button_acc_pos0"] == pytest.approx(float((null & trained).sum() / trained.sum()), abs=1e-6)
 
 
 class ConstantButton(torch.nn.Module):

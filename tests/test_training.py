@@ -168,8 +168,9 @@ def in_process(shards, run_dir, **overrides):
         ctx.teardown()
 
 
-def test_export_round_trip_is_bit_exact(demo_shards, tmp_path):
-    strategy = in_process(demo_shards, tmp_path / "run", max_steps=2)
+@pytest.mark.parametrize("button_head", ["joint", "factorised"])
+def test_export_round_trip_is_bit_exact(demo_shards, tmp_path, button_head):
+    strategy = in_process(demo_shards, tmp_path / "run", max_steps=2, **{"model.button_head": button_head})
     batch = strategy.loader.collate([strategy.loader.dataset[i] for i in (0, 3, 7)])
     with torch.no_grad():
         trained = strategy.policy(batch)
@@ -178,6 +179,7 @@ def test_export_round_trip_is_bit_exact(demo_shards, tmp_path):
     assert not any("vision_tower" in k or "embed_tokens" in k or "lm_head" in k for k in manifest["tensors"])
     assert {"decoder_layers", "projector", "suffix_embeddings", "button_head"} <= set(manifest["trainable_modules"])
     rebuilt = load_exported_policy(out)
+    assert type(rebuilt.button_head) is type(strategy.policy.button_head)
     with torch.no_grad():
         again = rebuilt(batch)
     assert torch.equal(trained.completion, again.completion)

@@ -45,6 +45,19 @@ class ButtonCodec:
         self.num_classes = self.num_combinations + 1
         self.null_id = 0  # every group on "none"
 
+    @property
+    def group_sizes(self) -> tuple[int, ...]:
+        """Number of options of each of ``BUTTON_GROUPS``, in their order."""
+        return tuple(int(n) for n in self._sizes)
+
+    def group_choices(self, ids: np.ndarray) -> np.ndarray:
+        """(..., num_groups) option index per group for joint ids below ``inventory_id`` (the factorised head's
+        table: a joint id is its groups' choices in mixed radix)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_combinations):
+            raise ValueError(f"group choices exist for ids in [0, {self.num_combinations}): {ids.min()}..{ids.max()}")
+        return (ids[..., None] // self._place) % self._sizes
+
     def encode(self, keys: np.ndarray) -> np.ndarray:
         """Joint ids for binary key arrays of shape (..., 20) in ``ENV_BUTTON_KEYS`` order."""
         keys = np.asarray(keys)

@@ -13,6 +13,9 @@ from prismatic_cab.conf.backbones import BackboneConfig, PaliGemmaTinyConfig
 from prismatic_cab.conf.completion import BPTCompletionConfig, CompletionConfig
 from prismatic_cab.conf.validation import require
 
+#: The button heads ``models.button_heads`` builds (kept here so a config fails before a model is built).
+BUTTON_HEAD_KINDS = ("joint", "factorised")
+
 
 @dataclass
 class ActionTokenConfig:
@@ -40,10 +43,15 @@ class ModelConfig:
     max_text_len: int = 48               # instruction tokens kept (incl. BOS and the newline)
     label_smoothing: float = 0.0         # on the BPT/button/mouse cross-entropies
     freeze_vision: bool = True           # paper: the SigLIP tower is frozen; False trains (and exports) it too
+    button_head: str = "joint"           # joint: one softmax over the 4,321 key combinations (VPT, the paper);
+    #                                      factorised: one softmax per key group + an inventory bit (issue 18's
+    #                                      acting lever: the joint mode splits a key's mass over its combinations)
 
     def __post_init__(self) -> None:
         for name in ("num_frames", "chunk_len", "inference_chunk_len", "max_text_len"):
             value = getattr(self, name)
             require(isinstance(value, int) and value >= 1, f"model.{name}", "an integer >= 1", value)
         require(isinstance(self.freeze_vision, bool), "model.freeze_vision", "true or false", self.freeze_vision)
+        require(self.button_head in BUTTON_HEAD_KINDS, "model.button_head", f"one of {list(BUTTON_HEAD_KINDS)}",
+                self.button_head)
         require(0.0 <= self.label_smoothing < 1.0, "model.label_smoothing", "a float in [0, 1)", self.label_smoothing)

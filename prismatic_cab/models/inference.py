@@ -2,7 +2,8 @@
 
 The prefix is encoded once; the suffix is decoded one token at a time in the order of the same
 ``SuffixLayout`` that training uses, so the logits equal a teacher-forced forward pass over the
-sampled tokens (tested). ``greedy`` takes the argmax of every token; ``greedy_actions`` only of the
+sampled tokens (tested). ``greedy`` takes the argmax of every token (the button token's mode is the
+button head's own, ``CaBPolicy.button_mode``); ``greedy_actions`` only of the
 button/mouse tokens, so CaB-How still *samples* its BPT token (the paper's inference) while the actions
 are decoded at their mode (behaviour-cloned camera labels carry the expert's own jitter; issue 18).
 """
@@ -56,8 +57,9 @@ def predict(policy, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: tor
                 ids[Segment.PHASE][:, target_step] = sample_ids(completion[target_step], temperature, greedy, generator)
         elif readout == Readout.BUTTON:
             button_logits[target_step] = policy.button_head(hidden)
-            ids[Segment.BUTTON][:, target_step] = sample_ids(button_logits[target_step], temperature, action_greedy,
-                                                                 generator)
+            ids[Segment.BUTTON][:, target_step] = (
+                policy.button_mode(button_logits[target_step]) if action_greedy or temperature <= 0
+                else sample_ids(button_logits[target_step], temperature, False, generator))
         else:
             mouse_logits[target_step] = policy.mouse_head(hidden)
             ids[Segment.MOUSE][:, target_step] = sample_ids(mouse_logits[target_step], temperature, action_greedy,

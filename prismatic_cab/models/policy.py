@@ -25,6 +25,7 @@ from prismatic_cab.conf.model import ModelConfig
 from prismatic_cab.models.attention import additive_mask, positions_from_valid, prefix_lm_allowed
 from prismatic_cab.models.backbone import cache_kwarg
 from prismatic_cab.models.batch import LossParts, PolicyBatch, PolicyOutput
+from prismatic_cab.models.button_heads import build_button_head, button_mode, button_output_layer
 from prismatic_cab.models.embeddings import SuffixEmbedding
 from prismatic_cab.models.heads import COMPLETION_HEADS, masked_cross_entropy
 from prismatic_cab.models.layout import Readout, Segment, SuffixLayout
@@ -44,10 +45,10 @@ class CaBPolicy(nn.Module):
         self.completion_head = head_class(cfg.completion, hidden, **extra)
         num_bpt = self.completion_head.vocab.size if cfg.completion.conditions_actions else None
         self.suffix_embed = SuffixEmbedding(hidden, action_tokenizer.num_buttons, action_tokenizer.num_mouse, num_bpt)
-        self.button_head = nn.Linear(hidden, action_tokenizer.num_buttons, bias=False)
+        self.button_head = build_button_head(cfg.button_head, hidden, action_tokenizer.buttons)
         self.mouse_head = nn.Linear(hidden, action_tokenizer.num_mouse, bias=False)
-        for head in (self.button_head, self.mouse_head):
-            nn.init.normal_(head.weight, std=0.02)
+        for layer in (button_output_layer(self.button_head), self.mouse_head):  # after both: the old RNG order
+            nn.init.normal_(layer.weight, std=0.02)
         self._layouts: dict[int, SuffixLayout] = {}
         self._cache_arg = cache_kwarg(self.decoder)
         if not cfg.freeze_vision:  # build_paligemma froze it (the paper's policy); this run trains it
@@ -163,6 +164,10 @@ class CaBPolicy(nn.Module):
         """The steps whose button and mouse targets count: carrying targets (step_mask) and not masked by a data flag
         (action_mask), so a caller that narrows step_mask narrows the actions too."""
         return batch.step_mask.bool() & batch.action_mask.bool()
+
+    def button_mode(self, button_logits: torch.Tensor) -> torch.Tensor:
+        """Greedy button ids (``models.button_heads.button_mode``: the factorised head's is the per-key mode)."""
+        return button_mode(self.button_head, button_logits)
 
     def completion_score(self, completion: torch.Tensor) -> torch.Tensor:
         """Per-step switching score s_t (BPT: the full triangular kernel over p_t)."""

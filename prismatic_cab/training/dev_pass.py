@@ -174,7 +174,7 @@ class DevPass:
             values += [correct[:, :1].sum().float(), mask[:, :1].sum().float(),
                        correct[:, 1:].sum().float(), mask[:, 1:].sum().float()]
         trained = policy.action_targets(batch)[:, 0]   # the loss's action targets at the decision step
-        button_right = (out.button_logits[:, 0].argmax(-1) == batch.button_ids[:, 0]) & trained
+        button_right = (policy.button_mode(out.button_logits[:, 0]) == batch.button_ids[:, 0]) & trained
         values += [button_right.sum().float(), trained.sum().float()]
         return torch.stack(values)
 

@@ -266,6 +266,14 @@ def test_recorded_negative_tasks_give_a_failing_rollout_one_segment_under_its_ow
                                             dev_fraction=0, test_fraction=0,
                                             crop=CropConfig(pre_event=10, negatives_per_recording=1)), progress=False)
     assert sum(hashed["counts"]["no_event_segments_per_task"].values()) == 4     # every eventless recording
+    # a sidecar edited without changing its size: a resumed build into the same output refuses it
+    sidecar = tmp_path / "rec" / "rollout3.episode.json"
+    edited = sidecar.read_text().replace('"t_star": null', '"t_star": 9999')
+    assert len(edited) == sidecar.stat().st_size and edited != sidecar.read_text()
+    sidecar.write_text(edited)
+    with pytest.raises(ValueError, match=r"other recordings.*1 recordings changed \(size or sidecar\).*rollout3"):
+        build_shards(BuildShardsConfig(input=str(tmp_path / "rec"), output=str(tmp_path / "shards"), tasks=tasks,
+                                       dev_fraction=0, test_fraction=0, crop=crop), progress=False)
     with pytest.raises(ValueError, match="crop.negatives_per_recording.*1 with crop.negative_tasks 'recorded'"):
         CropConfig(negatives_per_recording=2, negative_tasks="recorded")
     (tmp_path / "rec" / "rollout2.episode.json").write_text("[]")

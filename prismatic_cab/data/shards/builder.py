@@ -36,7 +36,13 @@ from prismatic_cab.conf.data import BuildShardsConfig
 from prismatic_cab.data.crops import Crop, event_crop, negative_crop
 from prismatic_cab.data.events import Event, resolve_events
 from prismatic_cab.data.shards.format import ShardWriter, encode_jpegs
-from prismatic_cab.data.shards.scan import find_recordings, recorded_task, recording_paths, scan_recording
+from prismatic_cab.data.shards.scan import (
+    EPISODE_SIDECAR,
+    find_recordings,
+    recorded_task,
+    recording_paths,
+    scan_recording,
+)
 from prismatic_cab.data.tasks import get_task, resolve_tasks
 from prismatic_cab.data.vpt import RecordingError, decode_frames, jsonl_to_actions, read_jsonl
 from prismatic_cab.util.io import atomic_write_json
@@ -59,12 +65,17 @@ def build_settings(cfg: BuildShardsConfig) -> dict:
             "tasks": sorted(t.task_id for t in resolve_tasks(cfg.tasks))}
 
 
-def input_fingerprint(root: Path, recordings: list[str]) -> dict[str, list[int]]:
-    """Recording name -> [jsonl bytes, mp4 bytes (-1 if missing)]: what a resumed build must find again."""
+def input_fingerprint(root: Path, recordings: list[str]) -> dict[str, list]:
+    """Recording name -> [jsonl bytes, mp4 bytes (-1 if missing)], plus the sha256 of its ``.episode.json`` sidecar
+    where it has one (``crop.negative_tasks recorded`` reads the task from it, and a same-size edit must show):
+    what a resumed build must find again."""
     out = {}
     for r in recordings:
         jsonl, mp4 = recording_paths(root, r)
         out[r] = [jsonl.stat().st_size, mp4.stat().st_size if mp4.is_file() else -1]
+        sidecar = root / f"{r}{EPISODE_SIDECAR}"
+        if sidecar.is_file():
+            out[r].append(hashlib.sha256(sidecar.read_bytes()).hexdigest())
     return out
 
 
@@ -78,14 +89,14 @@ def _first_difference(old: object, new: object, prefix: str) -> str | None:
     return None if old == new else f"{prefix} is {old!r} in the existing build, {new!r} now"
 
 
-def _input_difference(old: dict[str, list[int]], new: dict[str, list[int]]) -> str | None:
+def _input_difference(old: dict[str, list], new: dict[str, list]) -> str | None:
     removed, added = sorted(set(old) - set(new)), sorted(set(new) - set(old))
     changed = sorted(r for r in set(old) & set(new) if old[r] != new[r])
     if not (removed or added or changed):
         return None
     parts = [f"{len(x)} {what} (e.g. {x[0]!r})" for x, what in ((added, "recordings added"),
                                                                (removed, "recordings missing"),
-                                                               (changed, "recordings changed size")) if x]
+                                                               (changed, "recordings changed (size or sidecar)")) if x]
     return ", ".join(parts)
 
 

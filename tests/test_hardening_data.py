@@ -101,7 +101,7 @@ def test_a_resumed_build_with_other_inputs_is_refused_or_rebuilt_with_overwrite(
         other_crop = CropConfig(pre_event=12, post_buffer=2)
         build_shards(BuildShardsConfig(**{**config(first, out).__dict__, "crop": other_crop}), progress=False)
     edit_line(first / "v7/a.jsonl", 2, lambda t: t + " ")  # same name, other content
-    with pytest.raises(ValueError, match="1 recordings changed size"):
+    with pytest.raises(ValueError, match="1 recordings changed \\(size or sidecar\\)"):
         build_shards(config(first, out), progress=False)
     rebuilt = build_shards(config(other, out, overwrite=True), progress=False)
     assert {e["recording"] for e in rebuilt["events"]} == {"v7/c", "v7/d"}

@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from prismatic_cab.actions.buttons import ButtonCodec
+from prismatic_cab.conf.model import BUTTON_HEAD_KINDS
 
 
 class FactorisedButtonHead(nn.Module):
@@ -58,7 +59,7 @@ def build_button_head(kind: str, hidden_size: int, codec: ButtonCodec) -> nn.Mod
         return nn.Linear(hidden_size, codec.num_classes, bias=False)
     if kind == "factorised":
         return FactorisedButtonHead(hidden_size, codec)
-    raise ValueError(f"model.button_head: expected 'joint' or 'factorised', got {kind!r}")
+    raise ValueError(f"model.button_head: expected one of {list(BUTTON_HEAD_KINDS)}, got {kind!r}")
 
 
 def button_output_layer(head: nn.Module) -> nn.Linear:

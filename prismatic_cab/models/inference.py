@@ -18,9 +18,11 @@ from prismatic_cab.models.batch import Prediction
 from prismatic_cab.models.layout import Readout, Segment
 
 
-def sample_ids(logits: torch.Tensor, temperature: float, greedy: bool, generator: torch.Generator | None):
+def sample_ids(logits: torch.Tensor, temperature: float, greedy: bool, generator: torch.Generator | None,
+               mode=None):
+    """A draw at ``temperature``, or the mode (``mode(logits)``, default the argmax) when greedy."""
     if greedy or temperature <= 0:
-        return logits.argmax(-1)
+        return logits.argmax(-1) if mode is None else mode(logits)
     probs = (logits.float() / temperature).softmax(-1)
     return torch.multinomial(probs, 1, generator=generator).squeeze(-1)
 
@@ -57,9 +59,8 @@ def predict(policy, frames: torch.Tensor, text_ids: torch.Tensor, text_mask: tor
                 ids[Segment.PHASE][:, target_step] = sample_ids(completion[target_step], temperature, greedy, generator)
         elif readout == Readout.BUTTON:
             button_logits[target_step] = policy.button_head(hidden)
-            ids[Segment.BUTTON][:, target_step] = (
-                policy.button_mode(button_logits[target_step]) if action_greedy or temperature <= 0
-                else sample_ids(button_logits[target_step], temperature, False, generator))
+            ids[Segment.BUTTON][:, target_step] = sample_ids(button_logits[target_step], temperature, action_greedy,
+                                                                 generator, mode=policy.button_mode)
         else:
             mouse_logits[target_step] = policy.mouse_head(hidden)
             ids[Segment.MOUSE][:, target_step] = sample_ids(mouse_logits[target_step], temperature, action_greedy,

@@ -8,12 +8,14 @@ import json
 import shutil
 import warnings
 
+import numpy as np
 import pytest
 from conftest import tiny_config
 from eval_fixtures import make_export
 
 from prismatic_cab.actions.tokenizer import ActionTokenizer
-from prismatic_cab.data.preprocess import FramePreprocessing
+from prismatic_cab.data.preprocess import FramePreprocessing, jpeg_roundtrip
+from prismatic_cab.data.vpt import decode_frames, jsonl_to_actions, read_jsonl
 from prismatic_cab.eval.closed_loop.e2 import plan_episodes
 from prismatic_cab.eval.detection.bank import BANK_FILE, EPISODE_FIELDS, Bank, BankError, read_episode
 from prismatic_cab.eval.detection.bank_builder import build_bank, index_recordings, plan_bank
@@ -115,6 +117,13 @@ def test_build_bank_writes_recordings_and_bank_json(expert_bank):
     ep = bank.episodes[0]
     d = read_episode(bank, ep, FramePreprocessing(224, 90), ActionTokenizer())
     assert d.frames.shape == (60, 224, 224, 3) and d.button_ids.shape == d.mouse_ids.shape == (60,)
+    # through the export's own preprocessing, whatever its layout: the shard builder's decode + the JPEG round trip
+    fovea = FramePreprocessing(224, 90, "fovea", 224)
+    mp4, jsonl = bank.paths(ep)
+    acts = jsonl_to_actions(read_jsonl(jsonl)[:60], jsonl)
+    built = decode_frames(mp4, fovea, limit=60, gui_open=acts.gui_open, cursor_xy=acts.cursor_xy)
+    seen = read_episode(bank, ep, fovea, ActionTokenizer()).frames
+    assert np.array_equal(seen, np.stack([jpeg_roundtrip(f, 90) for f in built])) and not np.array_equal(seen, d.frames)
 
 
 def test_build_bank_resumes_refuses_other_settings_and_redoes_lost_episodes(expert_bank):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from prismatic_cab.data.preprocess import FramePreprocessing, rgb_to_yuv420
 from prismatic_cab.data.vpt.video import decode_frames
@@ -33,13 +34,14 @@ def _record(tmp_path, frames, crf: int):
     return mp4
 
 
-def test_live_frame_and_lossless_recording_give_identical_model_input(tmp_path):
+@pytest.mark.parametrize("layout", ["full", "fovea"])
+def test_live_frame_and_lossless_recording_give_identical_model_input(tmp_path, layout):
     frames = _episode()
     mp4 = _record(tmp_path, frames, crf=0)  # lossless H.264: any difference would be the preprocessing's
     gui = np.array([f.gui_open for f in frames])
     cursor = np.array([f.cursor_xy for f in frames])
-    prep = FramePreprocessing(224, jpeg_quality=90)
-    recorded = decode_frames(mp4, 224, gui_open=gui, cursor_xy=cursor)
+    prep = FramePreprocessing(224, jpeg_quality=90, frame_layout=layout)
+    recorded = decode_frames(mp4, prep, gui_open=gui, cursor_xy=cursor)
     from prismatic_cab.data.preprocess import jpeg_roundtrip
 
     recorded = np.stack([jpeg_roundtrip(x, 90) for x in recorded])
@@ -56,7 +58,7 @@ def test_lossy_recording_stays_close_and_yuv_path_is_the_encoders(tmp_path):
     frames = _episode(20)
     mp4 = _record(tmp_path, frames, crf=23)
     prep = FramePreprocessing(224, jpeg_quality=None)
-    recorded = decode_frames(mp4, 224)
+    recorded = decode_frames(mp4, FramePreprocessing(224))
     live = np.stack([prep.from_render(f.rgb) for f in frames])
     assert np.abs(recorded.astype(int) - live).mean() < 3.0  # only the codec's loss remains
     # rgb -> yuv420p is what the recorder's encoder stores (lossless mode decodes to the same planes)
@@ -89,3 +91,43 @@ def test_kept_swscale_contexts_convert_exactly_as_a_fresh_context_per_frame():
     assert all(np.array_equal(a, b) for run in runs for a, b in zip(run, fresh * 3))
     thawed = pickle.loads(pickle.dumps(prep))
     assert thawed == prep and all(np.array_equal(thawed.from_render(p), f) for p, f in zip(pictures, fresh))
+
+
+def test_fovea_layout_shows_the_whole_view_above_and_the_pointed_at_pixels_below_at_source_resolution():
+    """The fovea is the crosshair's box, or the cursor's while a GUI is open, kept inside the picture; at 224 px
+    with a 224-pixel-wide fovea it is the source's own pixels, one for one."""
+    from prismatic_cab.data.preprocess import overlay_cursor, resize_rgb, yuv420_to_rgb
+
+    picture = np.random.default_rng(3).integers(0, 256, (360, 640, 3), dtype=np.uint8)
+    prep = FramePreprocessing(224, jpeg_quality=None, frame_layout="fovea", fovea_source_width=224)
+    source = yuv420_to_rgb(rgb_to_yuv420(picture))
+    world = prep.from_render(picture)
+    assert world.shape == (224, 224, 3)
+    assert np.array_equal(world[:112], resize_rgb(source, 224, 112))
+    assert np.array_equal(world[112:], source[124:236, 208:432])          # the crosshair at (320, 180)
+    for cursor, (y0, x0) in (((800.0, 400.0), (144, 288)),               # recorder px -> source (400, 200)
+                             ((100.0, 60.0), (0, 0)),                    # near the top-left: shifted inside
+                             ((1270.0, 715.0), (248, 416))):             # near the bottom-right: shifted inside
+        drawn = source.copy()
+        overlay_cursor(drawn, True, cursor, (640, 360))
+        gui = prep.from_render(picture, True, cursor)
+        assert np.array_equal(gui[112:], drawn[y0:y0 + 112, x0:x0 + 224]), cursor
+        assert np.array_equal(gui[:112], resize_rgb(drawn, 224, 112))
+    wide = FramePreprocessing(112, jpeg_quality=None, frame_layout="fovea", fovea_source_width=320).from_render(picture)
+    assert np.array_equal(wide[56:], resize_rgb(source[100:260, 160:480], 112, 56))
+
+
+def test_preprocessing_blocks_round_trip_and_the_full_layout_writes_what_it_always_wrote():
+    full = FramePreprocessing(224, 90)
+    assert full.to_json() == {"frame_size": 224, "jpeg_quality": 90}   # exports / builds before layouts match
+    assert FramePreprocessing.from_json(full.to_json(), "x") == full
+    fovea = FramePreprocessing(112, 90, "fovea", 320)
+    assert fovea.to_json() == {"frame_size": 112, "jpeg_quality": 90, "frame_layout": "fovea",
+                               "fovea_source_width": 320}
+    assert FramePreprocessing.from_json(fovea.to_json(), "x") == fovea and fovea != FramePreprocessing(112, 90)
+    assert FramePreprocessing.from_manifest({"build": {"tasks": [], **fovea.to_json()}}) == fovea
+    with pytest.raises(ValueError, match="frame_layout"):
+        FramePreprocessing(224, 90, "mosaic")
+    with pytest.raises(ValueError, match="cfg.json: preprocessing: frame_layout 'fovea' without fovea_source_width"):
+        FramePreprocessing.from_json({"frame_size": 224, "jpeg_quality": 90, "frame_layout": "fovea"},
+                                     "cfg.json: preprocessing")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from prismatic_cab.actions.buttons import ENV_BUTTON_KEYS
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.vpt import RecordingError, count_frames, decode_frames, jsonl_to_actions, read_jsonl
 from prismatic_cab.data.vpt.synthetic import SyntheticSpec, write_synthetic_recording
 from prismatic_cab.data.vpt.writer import ActionLogger
@@ -58,7 +59,7 @@ def test_writer_round_trip_and_frame_counts(tmp_path):
     mp4, jsonl = write_synthetic_recording(tmp_path, spec)
     lines = read_jsonl(jsonl)
     assert len(lines) == 30 and count_frames(mp4) == 31
-    frames = decode_frames(mp4, 224)
+    frames = decode_frames(mp4, FramePreprocessing(224))
     assert frames.shape == (31, 224, 224, 3) and frames.dtype == np.uint8
     # the env actions the writer logged come back through the VPT reader
     logger = ActionLogger()
@@ -74,8 +75,8 @@ def test_gui_cursor_is_drawn_on_gui_frames_only(tmp_path):
     spec = SyntheticSpec("rec", num_lines=4, gui_lines=(2, 4), null_every=1)
     mp4, jsonl = write_synthetic_recording(tmp_path, spec)
     acts = jsonl_to_actions(read_jsonl(jsonl))
-    plain = decode_frames(mp4, 224)
-    drawn = decode_frames(mp4, 224, gui_open=acts.gui_open, cursor_xy=acts.cursor_xy)
+    plain = decode_frames(mp4, FramePreprocessing(224))
+    drawn = decode_frames(mp4, FramePreprocessing(224), gui_open=acts.gui_open, cursor_xy=acts.cursor_xy)
     assert np.array_equal(plain[:2], drawn[:2])
     diff = np.abs(plain[2:].astype(int) - drawn[2:].astype(int)).sum(-1)
     ys, xs = np.nonzero(diff[0])

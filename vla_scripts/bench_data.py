@@ -22,6 +22,7 @@ from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.data.collate import Collator
 from prismatic_cab.data.dataset import CropDataset, load_manifest
 from prismatic_cab.data.loader import ShardLoader
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.shards.builder import build_shards
 from prismatic_cab.data.shards.format import decode_jpeg
 from prismatic_cab.data.vpt.video import decode_frames
@@ -34,7 +35,7 @@ def main(argv: Sequence[str]) -> dict:
     root = Path(args.recordings)
     videos = sorted(root.rglob("*.mp4"))
     start = time.perf_counter()
-    frames = sum(len(decode_frames(v, 224)) for v in videos)
+    frames = sum(len(decode_frames(v, FramePreprocessing(224))) for v in videos)
     decode_fps = frames / (time.perf_counter() - start)
     result = {"raw_decode_frames_per_s": round(decode_fps, 1), "videos": len(videos)}
     with tempfile.TemporaryDirectory() as out:

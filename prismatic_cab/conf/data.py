@@ -7,6 +7,9 @@ from dataclasses import dataclass, field
 from prismatic_cab.conf.validation import require, require_choice
 
 NEGATIVE_TASKS = ("hashed", "recorded")   # crop.negative_tasks
+#: How a source picture fills the model's square input (``prismatic_cab.data.preprocess``): ``full`` = the whole
+#: view resized; ``fovea`` = the whole view in the top half, a finer crop around the crosshair / GUI cursor below.
+FRAME_LAYOUTS = ("full", "fovea")
 
 
 @dataclass
@@ -48,6 +51,10 @@ class BuildShardsConfig:
     recordings_per_shard: int = 8        # recordings packed into one tar shard
     frame_size: int = 224                # stored frame size (the model's input)
     jpeg_quality: int = 90               # JPEG quality of the stored frames (1..100)
+    # issue 18's acting flag (off = "full", the paper's whole-view frame): "fovea" stores the whole view in the top
+    # half and the crop around where the agent points in the bottom half (the same preprocessing evaluation uses)
+    frame_layout: str = "full"
+    fovea_source_width: int = 224        # fovea layout: source pixels across the crop (of 640; 224 = 1:1 at 224 px)
     dev_fraction: float = 0.1            # split of recordings (deterministic, by name)
     test_fraction: float = 0.1           # share of recordings in the test split
     split_seed: int = 0                  # seed of the deterministic by-name split
@@ -61,6 +68,9 @@ class BuildShardsConfig:
         require(self.workers >= 1, "workers", "an integer >= 1", self.workers)
         require(self.recordings_per_shard >= 1, "recordings_per_shard", "an integer >= 1", self.recordings_per_shard)
         require(1 <= self.jpeg_quality <= 100, "jpeg_quality", "1..100", self.jpeg_quality)
+        require_choice(self.frame_layout, "frame_layout", FRAME_LAYOUTS)
+        require(8 <= self.fovea_source_width <= 640, "fovea_source_width", "source pixels in 8..640",
+                self.fovea_source_width)
         require(0 <= self.dev_fraction and 0 <= self.test_fraction and self.dev_fraction + self.test_fraction < 1,
                 "dev_fraction/test_fraction", "non-negative fractions summing below 1",
                 (self.dev_fraction, self.test_fraction))

@@ -42,6 +42,7 @@ import torch
 
 from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.completion.targets import NO_EVENT
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.shards.format import decode_jpeg, load_npy
 from prismatic_cab.data.shards.storage import ShardFolder
 from prismatic_cab.data.tasks import get_task
@@ -89,6 +90,7 @@ class CropDataset(torch.utils.data.Dataset):
         if manifest["build"]["frame_size"] != frame_size:
             raise ValueError(f"{self.folder.path('manifest.json')}: frames are {manifest['build']['frame_size']}px, "
                              f"the model expects {frame_size}px")
+        self.preprocessing = FramePreprocessing.from_manifest(manifest, str(self.folder.path("manifest.json")))
         self.tokenizer, self.num_frames, self.chunk_len = tokenizer, num_frames, chunk_len
         self.vocab, self.max_text_len, self.seed = BPTVocab(bpt_window), max_text_len, seed
         self.segments: list[dict] = []

@@ -125,6 +125,10 @@ class TrainingStrategy(abc.ABC):
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)
+        if self.dev is not None and self.dev.dataset.preprocessing != dataset.preprocessing:
+            raise ValueError(f"dev_shards: {cfg.dev_shards} holds frames of {self.dev.dataset.preprocessing.to_json()}"
+                             f", the training data {cfg.shard_root} of {dataset.preprocessing.to_json()}: held-out "
+                             "curves need the training preprocessing (rebuild the dev shards with its build settings)")
         self.checkpoints = CheckpointManager(self.run_dir, ctx.rank, cfg.keep_last)
         self.step, self.tokens_seen = 0, 0
         resume_step = None

@@ -35,6 +35,7 @@ from prismatic_cab.actions.tokenizer import ActionTokenizer
 from prismatic_cab.conf.data import BuildShardsConfig
 from prismatic_cab.data.crops import Crop, event_crop, negative_crop
 from prismatic_cab.data.events import Event, resolve_events
+from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.shards.format import ShardWriter, encode_jpegs
 from prismatic_cab.data.shards.scan import (
     EPISODE_SIDECAR,
@@ -61,8 +62,15 @@ def build_settings(cfg: BuildShardsConfig) -> dict:
     """Everything that changes shard content; a rerun into the same output must match it."""
     keep = ("tasks", "frame_size", "jpeg_quality", "dev_fraction", "test_fraction", "split_seed", "stitch_sessions",
             "recordings_per_shard")
-    return {"version": MANIFEST_VERSION, **{k: getattr(cfg, k) for k in keep}, "crop": asdict(cfg.crop),
+    return {"version": MANIFEST_VERSION, **{k: getattr(cfg, k) for k in keep}, **preprocessing_of(cfg).to_json(),
+            "crop": asdict(cfg.crop),
             "tasks": sorted(t.task_id for t in resolve_tasks(cfg.tasks))}
+
+
+def preprocessing_of(cfg: BuildShardsConfig) -> FramePreprocessing:
+    """The frame preprocessing of a build (its JPEGs are encoded by the builder): what the manifest records and what
+    an export of a model trained on it repeats."""
+    return FramePreprocessing(cfg.frame_size, cfg.jpeg_quality, cfg.frame_layout, cfg.fovea_source_width)
 
 
 def input_fingerprint(root: Path, recordings: list[str]) -> dict[str, list]:
@@ -196,7 +204,7 @@ def _recording_samples(root: Path, recording: str, split: str, events: list[Even
     if not crops:
         return []
     samples = []
-    frames = decode_frames(mp4_path, cfg.frame_size, limit=max(c.stop for _, _, c in crops),
+    frames = decode_frames(mp4_path, preprocessing_of(cfg), limit=max(c.stop for _, _, c in crops),
                            gui_open=actions.gui_open, cursor_xy=actions.cursor_xy)
     for task, t_star, crop in crops:
         if len(frames) < crop.stop:

@@ -6,6 +6,7 @@ uses for live frames too.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import av
@@ -24,16 +25,18 @@ def count_frames(path: str | Path) -> int:
         raise RecordingError(path, f"unreadable video ({err})") from err
 
 
-def decode_frames(path: str | Path, size: int = 224, limit: int | None = None, gui_open: np.ndarray | None = None,
-                  cursor_xy: np.ndarray | None = None) -> np.ndarray:
-    """uint8 (N, size, size, 3) frames; with ``gui_open``/``cursor_xy`` the cursor is drawn on GUI frames."""
+def decode_frames(path: str | Path, preprocessing: FramePreprocessing, limit: int | None = None,
+                  gui_open: np.ndarray | None = None, cursor_xy: np.ndarray | None = None) -> np.ndarray:
+    """uint8 (N, size, size, 3) frames through ``preprocessing`` without its JPEG round trip (the builder encodes
+    the JPEGs itself, bank scoring applies the round trip); with ``gui_open``/``cursor_xy`` the cursor is drawn on
+    GUI frames."""
     frames = []
+    prep = replace(preprocessing, jpeg_quality=None)
     try:
         with av.open(str(path)) as container:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"
             source = (stream.codec_context.width, stream.codec_context.height)
-            prep = FramePreprocessing(size, jpeg_quality=None)  # the builder encodes the JPEGs itself
             for frame in container.decode(stream):
                 i = len(frames)
                 gui = gui_open is not None and i < len(gui_open) and bool(gui_open[i])

@@ -224,7 +224,7 @@ def read_episode(bank: Bank, episode: BankEpisode, prep: FramePreprocessing,
     if len(lines) < episode.length:
         raise BankError(f"{jsonl}: {len(lines)} lines, bank.json says length {episode.length}")
     actions = jsonl_to_actions(lines[: episode.length], jsonl)
-    frames = decode_frames(mp4, prep.frame_size, limit=episode.length, gui_open=actions.gui_open,
+    frames = decode_frames(mp4, prep, limit=episode.length, gui_open=actions.gui_open,
                            cursor_xy=actions.cursor_xy)
     if len(frames) < episode.length:
         raise BankError(f"{mp4}: {len(frames)} frames, bank.json says length {episode.length}")

@@ -39,7 +39,7 @@ class EvalPolicy:
             raise ValueError(f"{config_path}: no 'preprocessing' block (exported before evaluation existed; "
                              "re-export the checkpoint with vla_scripts/export.py)")
         block = config["preprocessing"]
-        prep = FramePreprocessing(int(block["frame_size"]), block["jpeg_quality"])
+        prep = FramePreprocessing.from_json(block, f"{config_path}: preprocessing")
         image_size = policy.vlm.config.vision_config.image_size
         if prep.frame_size != image_size:
             raise ValueError(f"{config_path}: preprocessing.frame_size {prep.frame_size} != the model's "

@@ -84,10 +84,10 @@ def test_the_equivalence_runs_have_unequal_target_counts_per_rank(demo_shards):
     assert sum(a != b for a, b in counts) >= cfg.max_steps // 2, counts
 
 
-# AdamW and APOLLO-Mini (a projected optimizer): the loop's global normalisation and accumulation do not depend on
-# the optimizer; every optimizer's own DTensor-shard arithmetic is checked 2 ranks vs 1 process in test_optimizers
-# (the four-way parametrisation cost ~45 s of the 15-minute CI budget for no extra path).
-@pytest.mark.parametrize("optimizer", ["adamw", "apollo-mini"])
+# AdamW, the default: the loop's global normalisation and accumulation do not depend on the optimizer; every
+# optimizer's own DTensor-shard arithmetic is checked 2 ranks vs 1 process in test_optimizers (a parametrisation over
+# the optimizers cost ~25 s of the 15-minute CI budget per optimizer for no extra path of the loop).
+@pytest.mark.parametrize("optimizer", ["adamw"])
 def test_one_rank_and_two_ranks_with_accumulation_take_the_same_steps(demo_shards, tmp_path, optimizer):
     one, two = tmp_path / "one", tmp_path / "two"
     torchrun(1, base_args(demo_shards, one, per_device_batch_size=4, **{"optimizer.type": optimizer}, **UNEQUAL))

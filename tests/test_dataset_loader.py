@@ -337,6 +337,40 @@ def test_rare_button_repeat_lists_rare_first_keys_b_times_times_the_window_repea
             dataset(shards, **bad)
 
 
+def test_task_balance_lists_each_tasks_examples_round_largest_over_its_count_times(tmp_path, shards):
+    """data.task_balance (issue 18's task-balance flag): after the other repeats, every example of a task is listed
+    round(largest task's listed count / its own) times; one task alone, or the flag off, lists the plain examples."""
+    assert np.array_equal(dataset(shards, window_repeat=2, task_balance=True).examples,
+                          dataset(shards, window_repeat=2).examples)   # one task: nothing to balance
+    root, out = tmp_path / "rec", tmp_path / "shards"
+    ore = "minecraft.mine_block:minecraft.iron_ore"
+    for i in range(11):   # 11 : 3 segments of about one length: a factor of about 3.7, rounded to 4 (not cut to 3)
+        write_synthetic_recording(root, SyntheticSpec(f"log{i}", num_lines=50, seed=i, increments={LOG: [25 + i % 3]}))
+    for i in range(3):
+        write_synthetic_recording(root, SyntheticSpec(f"ore{i}", num_lines=50, seed=20 + i, increments={ore: [26]}))
+    build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log", "mine:iron_ore"],
+                                   dev_fraction=0, test_fraction=0, crop=CropConfig(pre_event=10, bpt_window=20,
+                                                                                   post_buffer=5)), progress=False)
+    plain, balanced = dataset(out, window_repeat=2), dataset(out, window_repeat=2, task_balance=True)
+
+    def listed(d):
+        counts = {}
+        for s, t in d.examples:
+            key = (d.segments[int(s)]["meta"]["task"], int(s), int(t))
+            counts[key] = counts.get(key, 0) + 1
+        return counts
+
+    before, after = listed(plain), listed(balanced)
+    per_task = {task: sum(n for (k, _, _), n in before.items() if k == task) for task in ("mine:oak_log",
+                                                                                          "mine:iron_ore")}
+    factor = round(per_task["mine:oak_log"] / per_task["mine:iron_ore"])
+    assert factor == 4 and set(after) == set(before)
+    for key, n in after.items():
+        assert n == before[key] * (factor if key[0] == "mine:iron_ore" else 1), key
+    shares = [sum(n for k, n in after.items() if k[0] == task) for task in per_task]
+    assert abs(shares[0] - shares[1]) <= per_task["mine:iron_ore"] / 2 + 1   # balanced up to the rounding
+
+
 def test_change_repeat_lists_button_changes_and_recording_starts_c_times(shards):
     """data.change_repeat (issue 18's keyframe flag): an example whose first button label differs from the previous
     line's label, or whose decision step is line 0 of its recording, is listed c times (times window_repeat)."""

@@ -168,6 +168,22 @@ def in_process(shards, run_dir, **overrides):
         ctx.teardown()
 
 
+def test_the_training_data_flags_reach_the_training_dataset_and_not_the_dev_one(demo_shards, dev_shards, tmp_path,
+                                                                                monkeypatch):
+    from prismatic_cab.training import strategy as strategy_module
+
+    seen = []
+
+    class Recorded(strategy_module.CropDataset):
+        def __init__(self, root, *args, **kwargs):
+            seen.append((str(root), kwargs.get("task_balance", False)))
+            super().__init__(root, *args, **kwargs)
+
+    monkeypatch.setattr(strategy_module, "CropDataset", Recorded)
+    in_process(demo_shards, tmp_path / "run", dev_shards=dev_shards, max_steps=1, **{"data.task_balance": "true"})
+    assert seen == [(str(demo_shards), True), (str(dev_shards), False)]
+
+
 @pytest.mark.parametrize("button_head", ["joint", "factorised"])
 def test_export_round_trip_is_bit_exact(demo_shards, tmp_path, button_head):
     strategy = in_process(demo_shards, tmp_path / "run", max_steps=2, **{"model.button_head": button_head})

@@ -96,6 +96,11 @@ class DataConfig:
     # issue 18's keyframe flag (1 = off): every training example whose first button label differs from the previous
     # line's, or that starts its recording, is listed this many times (multiplied with the other repeats; never on dev)
     change_repeat: int = 1
+    # issue 18's task-balance flag (false = off, the paper's uniform draw over decision steps): after the repeats
+    # above, every example of a task is listed round(largest task's count / its task's count) times, so each task
+    # holds about the same share of an epoch -- craft's event crops are short (t* ~ 20: ~10% of a 4-task mix's
+    # decision steps), so its GUI decisions are drawn a few times where a long-search task's are drawn often
+    task_balance: bool = False
     # issue 18's copycat flag (0 = off): each training example shows, with this probability, its current frame in all
     # F slots, so the action cannot be copied from the motion of the earlier frames (never applied to the dev pass)
     history_dropout: float = 0.0

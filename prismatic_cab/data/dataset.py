@@ -16,8 +16,10 @@ of its task (a share below ``rare_button_share`` of that task's examples: the on
 ``use``) is listed b times; with ``change_repeat`` c > 1 (issue 18's keyframe flag, after Wen et al. 2021's
 keyframe-focused imitation) every example whose first button label differs from its previous line's, or that
 starts its recording (t = 0: the step where craft opens its inventory), is listed c times -- the decisions a policy
-that copies its last action gets wrong. The repeats multiply. Both lists are functions of the shards
-alone, so resume stays exact. With ``history_dropout`` p > 0 (issue 18's copycat flag) example i shows, with
+that copies its last action gets wrong. The repeats multiply; ``task_balance`` (issue 18's task-balance flag) then
+lists every example of a task round(largest task's count / its count) times, so a task of short crops (craft) holds
+about the share of a long-search task. These lists are functions of the shards alone, so resume stays exact. With
+``history_dropout`` p > 0 (issue 18's copycat flag) example i shows, with
 probability p drawn from (seed, i) alone, frame t in all F slots: a stack without motion, so the action cannot be
 copied from the motion the earlier frames show (behaviour cloning's copycat shortcut). With
 ``post_event_actions`` false (issue 18's flag) the action targets of steps after the (label) t* are masked out
@@ -70,7 +72,8 @@ class CropDataset(torch.utils.data.Dataset):
                  bpt_window: int, max_text_len: int, frame_size: int, seed: int = 0,
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
                  rare_button_repeat: int = 1, rare_button_share: float = 0.05, change_repeat: int = 1,
-                 history_dropout: float = 0.0, post_event_actions: bool = True, no_event_actions: bool = True) -> None:
+                 history_dropout: float = 0.0, post_event_actions: bool = True, no_event_actions: bool = True,
+                 task_balance: bool = False) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
@@ -122,9 +125,21 @@ class CropDataset(torch.utils.data.Dataset):
             if change_repeat > 1:
                 for rep, ts, a, b in zip(repeats, steps, now, before):
                     rep[(a != b) | (ts == 0)] *= change_repeat   # a label change, or the recording's first line
+        if task_balance:
+            for rep, factor in zip(repeats, self._task_balance_factors(repeats)):
+                rep *= factor
         rows = [np.stack([np.full_like(ts, s), ts], 1).repeat(rep, axis=0)
                 for s, (ts, rep) in enumerate(zip(steps, repeats))]
         self.examples = np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
+
+    def _task_balance_factors(self, repeats: list[np.ndarray]) -> list[int]:
+        """Per segment, round(largest task's listed examples / its task's listed examples) (``task_balance``)."""
+        listed: Counter = Counter()
+        for seg, rep in zip(self.segments, repeats):
+            listed[seg["meta"]["task"]] += int(rep.sum())
+        largest = max(listed.values(), default=0)
+        return [max(1, round(largest / listed[seg["meta"]["task"]])) if listed[seg["meta"]["task"]] else 1
+                for seg in self.segments]
 
     def _decision_buttons(self, steps: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Per segment, the button label of each decision step t and of line t - 1 (clipped to the segment's first

@@ -121,7 +121,7 @@ class TrainingStrategy(abc.ABC):
                               rare_button_share=cfg.data.rare_button_share, change_repeat=cfg.data.change_repeat,
                               history_dropout=cfg.data.history_dropout,
                               post_event_actions=cfg.data.post_event_actions,
-                              no_event_actions=cfg.data.no_event_actions)
+                              no_event_actions=cfg.data.no_event_actions, task_balance=cfg.data.task_balance)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)

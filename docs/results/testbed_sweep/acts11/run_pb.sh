@@ -1,7 +1,8 @@
 #!/bin/bash
 # Row PB = PV + --data.task_balance true (new, off by default): each task's examples listed round(largest task's count
 # / its count) times -- combat 1, craft 4, mine 1, smelt 2 on these shards (craft was 10.1% of the decision steps, now
-# 26.7%). Same shards, flags, seed, steps as pv; worktree at bcb66d0.
+# 26.7%). Same shards, flags, seed, steps as pv; worktree at bcb66d0. NAME=pb6 STEPS=6000: the same at 2x the steps
+# (each craft decision step drawn about 8 times; pc: about 15).
 WT=/tmp/wt_tb; PY=/work/main/.venv/bin/python; export PYTHONPATH=$WT OMP_NUM_THREADS=1; S=/work/exp/d
 T="[craft:crafting_table, combat:cow, mine:oak_log, smelt:cooked_beef]"
 NAME=${NAME:-pb}; STEPS=${STEPS:-3000}

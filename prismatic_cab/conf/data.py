@@ -98,7 +98,7 @@ class DataConfig:
     change_repeat: int = 1
     # issue 18's task-balance flag (false = off, the paper's uniform draw over decision steps): after the repeats
     # above, every example of a task is listed round(largest task's count / its task's count) times, so each task
-    # holds about the same share of an epoch -- craft's event crops are short (t* ~ 20: ~10% of a 4-task mix's
+    # holds about the same share of an epoch -- craft's event crops are short (t* ~ 20: a tenth of a 4-task mix's
     # decision steps), so its GUI decisions are drawn a few times where a long-search task's are drawn often
     task_balance: bool = False
     # issue 18's copycat flag (0 = off): each training example shows, with this probability, its current frame in all

@@ -65,7 +65,8 @@ def test_bad_values_name_the_field(args, field):
 
 
 @pytest.mark.parametrize("args, allowed", [
-    (["--model.backbone.type", "llama"], ["paligemma-3b-pt-224", "paligemma-testbed", "paligemma-tiny"]),
+    (["--model.backbone.type", "llama"], ["paligemma-3b-pt-224", "paligemma-testbed", "paligemma-tiny",
+                                          "paligemma-tiny-wide"]),
     (["--model.completion.type", "oracle"], ["bpt", "binary", "hazard", "progress", "signed-distance"]),
 ])
 def test_unknown_ids_list_the_allowed_ones(args, allowed):
@@ -90,7 +91,7 @@ def test_errors_name_the_config_file(tmp_path):
     ("model: [1\n", r"empty\.yaml:2:1: invalid YAML"),
     ("model:\n  backbone:\n    type: paligema-tiny\n",
      r"empty\.yaml: model\.backbone\.type: expected one of \['paligemma-3b-pt-224', 'paligemma-testbed', "
-     r"'paligemma-tiny'\], got 'paligema-tiny'"),
+     r"'paligemma-tiny', 'paligemma-tiny-wide'\], got 'paligema-tiny'"),
     ("optimizer:\n  type: adam\n", r"optimizer\.type: expected one of \['adafactor', 'adamw', 'apollo'"),
 ])
 def test_bad_yaml_files_are_one_line_naming_the_file_and_field(tmp_path, text, message):

@@ -135,3 +135,25 @@ def test_a_data_stage_stopped_at_its_shards_does_not_record_again(tmp_path, monk
     marker.write_text(json.dumps({**saved, "command": saved["command"] + ["--noise", "0.9"]}))
     with pytest.raises(StageError, match="recordings.done: holds the result of another command"):
         stages.stage_data(tmp_path, p)
+
+
+@pytest.mark.parametrize("preset", ["full", "learn", "smoke"])
+def test_every_training_and_shard_command_of_a_preset_parses(tmp_path, preset):
+    """Each sweep setting's training command, the trainings' shared overrides and the shard build's flags parse into
+    valid configs -- a mistyped override (a backbone id, a data flag) fails here, not an hour into a study."""
+    from prismatic_cab.conf import parse_cli
+    from prismatic_cab.conf.data import BuildShardsConfig
+    from prismatic_cab.conf.training import TrainConfig
+
+    p = get_preset(preset)
+    backbones = set()
+    for name, overrides in p.sweep:
+        cmd = stages._train_cmd(p, stages.SWEEP_METHOD, tmp_path / name, tmp_path / "shards", overrides)
+        cfg = parse_cli(TrainConfig, cmd[cmd.index("--config_path"):])
+        backbones.add(cfg.model.backbone.backbone_id)
+        if preset == "full":
+            assert cfg.model.num_frames == 1 and cfg.data.task_balance and not cfg.data.post_event_actions
+    shards = parse_cli(BuildShardsConfig, ["--input", "rec", "--output", "out", *p.shards_extra])
+    if preset == "full":
+        assert backbones == {"paligemma-tiny", "paligemma-tiny-wide"}   # the select stage decides the backbone
+        assert shards.frame_layout == "fovea"

@@ -54,24 +54,29 @@ def test_they_build(stem):
     assert policy.suffix_embed.conditions_on_bpt == cfg.model.completion.conditions_actions
 
 
-def test_the_testbed_backbone_builds_and_one_training_step_lowers_the_loss_on_its_batch():
-    """issue 18's registered ``paligemma-testbed``: 112 px in 14 px patches (64 tokens per frame), a vision tower
-    that trains when ``freeze_vision`` is false, the byte tokenizer; one optimizer step on one batch lowers it."""
+@pytest.mark.parametrize("backbone_id, frame, width",
+                         [("paligemma-testbed", 112, 128), ("paligemma-tiny-wide", 224, 128)])
+def test_the_testbed_backbones_build_and_one_training_step_lowers_the_loss_on_its_batch(backbone_id, frame, width):
+    """issue 18's registered testbed backbones: ``paligemma-testbed`` (112 px in 14 px patches, 64 tokens per frame)
+    and ``paligemma-tiny-wide`` (the tiny model's 224 px / 32 px patches at twice its width), each a vision tower
+    that trains when ``freeze_vision`` is false and the byte tokenizer; one optimizer step on one batch lowers it."""
     import torch
 
-    from prismatic_cab.conf import ModelConfig, PaliGemmaTestbedConfig
+    from prismatic_cab.conf import BackboneConfig, ModelConfig
     from prismatic_cab.data.synthetic import synthetic_batch
     from prismatic_cab.models import get_text_tokenizer
     from prismatic_cab.models.accounting import image_tokens_per_frame
 
-    cfg = ModelConfig(backbone=PaliGemmaTestbedConfig(), freeze_vision=False)
-    assert cfg.backbone.backbone_id == "paligemma-testbed"
+    cfg = ModelConfig(backbone=BackboneConfig.get_choice_class(backbone_id)(), freeze_vision=False)
+    assert cfg.backbone.backbone_id == backbone_id and cfg.backbone.text_hidden_size == width
     torch.manual_seed(0)
     policy = get_policy(cfg)
-    assert image_tokens_per_frame(policy) == (112 // 14) ** 2 == 64
+    patch = cfg.backbone.patch_size
+    assert image_tokens_per_frame(policy) == (frame // patch) ** 2
+    assert policy.mouse_head.in_features == width
     assert any(p.requires_grad for p in policy.module_groups()["vision_tower"].parameters())
     batch = synthetic_batch(cfg, get_text_tokenizer(cfg), batch_size=2)
-    assert tuple(batch.frames.shape[2:4]) == (112, 112)
+    assert tuple(batch.frames.shape[2:4]) == (frame, frame)
     params = [p for p in policy.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(params, lr=1e-3)
     losses = []
@@ -83,3 +88,18 @@ def test_the_testbed_backbone_builds_and_one_training_step_lowers_the_loss_on_it
         loss.backward()
         optimizer.step()
     assert losses[1] < losses[0]
+
+
+def test_the_wide_backbone_is_one_override_of_the_testbed_configs():
+    """The study selects the backbone by ``--model.backbone.type paligemma-tiny-wide`` on the tiny configs: the
+    override gives the wide shapes and keeps the file's init seed (a silent fallback to the tiny widths would
+    sweep the tiny model twice)."""
+    from prismatic_cab.conf import parse_cli
+
+    cfg = parse_cli(TrainConfig, ["--config_path", str(TESTBED / "cab_when.yaml"),
+                                  "--model.backbone.type", "paligemma-tiny-wide"])
+    b = cfg.model.backbone
+    assert b.backbone_id == "paligemma-tiny-wide" and (b.vision_hidden_size, b.text_hidden_size) == (64, 128)
+    assert (b.image_size, b.patch_size, b.init_seed) == (224, 32, 0)
+    policy = get_policy(cfg.model, device="meta")
+    assert policy.mouse_head.in_features == 128

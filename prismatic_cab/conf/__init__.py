@@ -1,6 +1,12 @@
 """draccus configs: registries of backbones and completion heads, the model config, experiment configs."""
 
-from prismatic_cab.conf.backbones import BackboneConfig, PaliGemma3BConfig, PaliGemmaTestbedConfig, PaliGemmaTinyConfig
+from prismatic_cab.conf.backbones import (
+    BackboneConfig,
+    PaliGemma3BConfig,
+    PaliGemmaTestbedConfig,
+    PaliGemmaTinyConfig,
+    PaliGemmaTinyWideConfig,
+)
 from prismatic_cab.conf.completion import (
     BinaryCompletionConfig,
     BPTCompletionConfig,
@@ -13,7 +19,7 @@ from prismatic_cab.conf.experiment import ExperimentConfig, load_experiment_conf
 from prismatic_cab.conf.model import ActionTokenConfig, ModelConfig
 
 __all__ = [
-    "BackboneConfig", "PaliGemma3BConfig", "PaliGemmaTestbedConfig", "PaliGemmaTinyConfig",
+    "BackboneConfig", "PaliGemma3BConfig", "PaliGemmaTestbedConfig", "PaliGemmaTinyConfig", "PaliGemmaTinyWideConfig",
     "CompletionConfig", "BPTCompletionConfig", "BinaryCompletionConfig", "HazardCompletionConfig",
     "ProgressCompletionConfig", "SignedDistanceCompletionConfig",
     "ActionTokenConfig", "ModelConfig", "ExperimentConfig", "load_experiment_config", "parse_cli",

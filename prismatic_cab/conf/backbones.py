@@ -115,3 +115,18 @@ class PaliGemmaTestbedConfig(PaliGemmaTinyConfig):
     text_num_kv_heads: int = 1           # decoder key/value heads (grouped-query attention)
     text_head_dim: int = 32              # decoder head dimension
     text_intermediate_size: int = 256    # decoder MLP width
+
+
+@BackboneConfig.register_subclass("paligemma-tiny-wide")
+@dataclass
+class PaliGemmaTinyWideConfig(PaliGemmaTinyConfig):
+    """``paligemma-tiny`` at twice the width (issue 18's acting lever, docs/results/testbed_sweep.md, twelfth
+    session): the same 224 px frames in 32 px patches, so it reads the same shards, with a 64-wide vision tower and a
+    128-wide decoder of 4 heads. On the 4-task acting rows it lifted greedy Single-SR from 19/64 to 30/64 at equal
+    steps (craft 12 -> 16 of 16, its GUI clicks read) for about 0.8x the tiny model's samples/s on the 2-core box."""
+
+    vision_hidden_size: int = 64         # vision tower width
+    vision_intermediate_size: int = 128  # vision MLP width
+    text_hidden_size: int = 128          # decoder width
+    text_num_heads: int = 4              # decoder query heads
+    text_intermediate_size: int = 256    # decoder MLP width

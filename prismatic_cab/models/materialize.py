@@ -18,6 +18,7 @@ BACKBONE_BUILDERS: dict[str, Callable[[BackboneConfig, torch.device | str | None
     "paligemma-3b-pt-224": build_paligemma,
     "paligemma-tiny": build_paligemma,
     "paligemma-testbed": build_paligemma,
+    "paligemma-tiny-wide": build_paligemma,
 }
 
 

@@ -151,14 +151,15 @@ class StudyPreset:
         return asdict(self)
 
 
-#: the select stage's settings of the sweep method (CaB-When): 2 stacked frames (the frame before shows what changed
-#: at t*: a block vanishing, an item appearing) and one frame (the current frame only). The published 3000-step study
-#: swept 4 frames vs 1 and one frame won on dev step AP (0.093 vs 0.082) at 2.3x the samples/s, so 4 frames is no
-#: longer swept; the select stage decides 2 vs 1 by dev step AP. Same data, steps and seed; the vision tower is
-#: trained in both (``LEARNING_TRAINING``: a frozen random tower lost on every held-out curve measured).
+#: the select stage's settings of the sweep method (CaB-When): the tiny backbone and ``paligemma-tiny-wide`` (twice
+#: its width). On the twelfth session's 4-task acting rows the wide model lifted greedy Single-SR 19/64 -> 30/64 at
+#: equal steps for about 0.8x the samples/s (docs/results/testbed_sweep.md); the select stage decides the study's
+#: backbone by dev step AP. The published 6000-step study swept 2 stacked frames against 1 (2 won on dev step AP,
+#: 0.167 vs 0.131, at 0.75x the samples/s); every acting row since trains one frame, and 2 frames of the wide model
+#: would not fit the 4-hour budget, so one frame is now fixed (``ACTING_TRAINING``).
 FULL_SWEEP = (
-    ("frames2", ("--model.num_frames", "2")),
-    ("frames1", ("--model.num_frames", "1")),
+    ("tiny", ()),
+    ("wide", ("--model.backbone.type", "paligemma-tiny-wide")),
 )
 #: the study's 8 tasks, 2 per group
 FULL_TASKS = ("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log", "mine:iron_ore",
@@ -195,6 +196,13 @@ OBSERVABLE_RECORDINGS = ("--view", "observable")
 POST_EVENT_MASKED = ("--data.post_event_actions", "false")
 LEARNING_RATE = ("--optimizer.lr", "0.003")
 LEARNING_TRAINING = (*LEARNING_RATE, "--model.freeze_vision", "false")
+#: issue 18's acting levers (docs/results/testbed_sweep.md, eleventh and twelfth sessions): one frame, and every
+#: task's examples listed round(largest task's / its own) times -- the short GUI crops of craft and smelt were 10% of
+#: the draws, and the 4-task policy then never clicked in a GUI (task balance: craft 0 -> 12 of 16 at equal steps)
+ACTING_TRAINING = ("--model.num_frames", "1", "--data.task_balance", "true")
+#: the fovea frame layout (``build_shards.py --frame_layout fovea``): the bottom half of each frame holds the source
+#: pixels around the crosshair, or the GUI cursor, one for one -- what a click on a slot has to read
+FOVEA_SHARDS = ("--frame_layout", "fovea", "--fovea_source_width", "224")
 
 SWEEP_METHOD = "cab_when"
 
@@ -221,9 +229,9 @@ PRESETS: dict[str, StudyPreset] = {
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
         e2_episodes_per_task=2, e2_horizon=0, workers=2, sweep=FULL_SWEEP, select_bank_episodes_per_task=2,
         e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=8,
-        dev_passes=5, dev_examples=512, train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED),
+        dev_passes=5, dev_examples=512, train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED, *ACTING_TRAINING),
         frame_size=224, pipeline="study", record_extra=LEARNING_RECORDINGS + OBSERVABLE_RECORDINGS,
-        e2_greedy_actions=True),
+        shards_extra=FOVEA_SHARDS, e2_greedy_actions=True),
 }
 
 
@@ -232,9 +240,10 @@ PRESETS: dict[str, StudyPreset] = {
 #: greedy); sized for <= 30 minutes of the 2-core box (README for the measured time). The backbone is the sweep's
 #: choice at equal minutes (``vla_scripts/sweep_testbed.py``: the tiny model with 4x the data beat the testbed
 #: backbone there); ``paligemma-testbed`` is ``("--model.backbone.type", "paligemma-testbed")`` with
-#: ``frame_size=112``. The training recipe is the ``full`` preset's: ``LEARNING_RECORDINGS`` +
-#: ``OBSERVABLE_RECORDINGS``, ``LEARNING_TRAINING`` + ``POST_EVENT_MASKED``, data loaded in the trainer processes
-#: (``loader_workers`` 0).
+#: ``frame_size=112``. The training recipe is the ``full`` preset's without its acting levers (``ACTING_TRAINING``,
+#: ``FOVEA_SHARDS``, the wide backbone: this preset answers "does it still detect?" in its time):
+#: ``LEARNING_RECORDINGS`` + ``OBSERVABLE_RECORDINGS``, ``LEARNING_TRAINING`` + ``POST_EVENT_MASKED``, data loaded in
+#: the trainer processes (``loader_workers`` 0).
 PRESETS["learn"] = StudyPreset(
     name="learn", tasks=("craft:crafting_table", "combat:cow", "mine:oak_log", "smelt:cooked_beef"),
     train_episodes_per_task=64, train_noise=0.1, data_seed=0, max_steps=1500, save_interval=500, global_batch_size=16,

@@ -123,7 +123,8 @@ class PaliGemmaTinyWideConfig(PaliGemmaTinyConfig):
     """``paligemma-tiny`` at twice the width (issue 18's acting lever, docs/results/testbed_sweep.md, twelfth
     session): the same 224 px frames in 32 px patches, so it reads the same shards, with a 64-wide vision tower and a
     128-wide decoder of 4 heads. On the 4-task acting rows it lifted greedy Single-SR from 19/64 to 30/64 at equal
-    steps (craft 12 -> 16 of 16, its GUI clicks read) for about 0.8x the tiny model's samples/s on the 2-core box."""
+    steps (craft 12 -> 16 of 16, its GUI clicks read), with 2.2x the parameters and 2.8x the FLOPs per token (its
+    samples/s beside the tiny model's, in one run: the ``full`` study's select table)."""
 
     vision_hidden_size: int = 64         # vision tower width
     vision_intermediate_size: int = 128  # vision MLP width

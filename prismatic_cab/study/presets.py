@@ -153,7 +153,7 @@ class StudyPreset:
 
 #: the select stage's settings of the sweep method (CaB-When): the tiny backbone and ``paligemma-tiny-wide`` (twice
 #: its width). On the twelfth session's 4-task acting rows the wide model lifted greedy Single-SR 19/64 -> 30/64 at
-#: equal steps for about 0.8x the samples/s (docs/results/testbed_sweep.md); the select stage decides the study's
+#: equal steps with 2.8x the FLOPs per token (docs/results/testbed_sweep.md); the select stage decides the study's
 #: backbone by dev step AP. The published 6000-step study swept 2 stacked frames against 1 (2 won on dev step AP,
 #: 0.167 vs 0.131, at 0.75x the samples/s); every acting row since trains one frame, and 2 frames of the wide model
 #: would not fit the 4-hour budget, so one frame is now fixed (``ACTING_TRAINING``).

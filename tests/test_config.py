@@ -58,6 +58,8 @@ def test_dotted_overrides_and_defaults():
     (["--model.backbone.patch_size", "30"], "model.backbone.patch_size"),
     (["--model.actions.camera_binsize", "3"], "model.actions.camera_binsize"),
     (["--model.completion.type", "progress", "--model.completion.horizon", "0"], "model.completion.horizon"),
+    (["--model.camera_target_sigma", "-1"], "model.camera_target_sigma"),
+    (["--model.camera_target_sigma", "nan"], "model.camera_target_sigma"),
 ])
 def test_bad_values_name_the_field(args, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):

@@ -7,6 +7,7 @@ the paper). The text embedding and tied text head stay frozen either way.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from prismatic_cab.conf.backbones import BackboneConfig, PaliGemmaTinyConfig
@@ -46,6 +47,10 @@ class ModelConfig:
     button_head: str = "joint"           # joint: one softmax over the 4,321 key combinations (VPT, the paper);
     #                                      factorised: one softmax per key group + an inventory bit (issue 18's
     #                                      acting lever: the joint mode splits a key's mass over its combinations)
+    camera_target_sigma: float = 0.0     # 0: one-hot camera targets (VPT, the paper); > 0: each mouse target spread
+    #                                      as a 2-D Gaussian of this sd, in bins, over the (pitch, yaw) bin grid, so
+    #                                      a near miss costs less than a turn the wrong way (issue 18's bearing lever;
+    #                                      the dev pass also logs the one-hot loss, dev_loss_mouse_onehot)
 
     def __post_init__(self) -> None:
         for name in ("num_frames", "chunk_len", "inference_chunk_len", "max_text_len"):
@@ -55,3 +60,6 @@ class ModelConfig:
         require(self.button_head in BUTTON_HEAD_KINDS, "model.button_head", f"one of {list(BUTTON_HEAD_KINDS)}",
                 self.button_head)
         require(0.0 <= self.label_smoothing < 1.0, "model.label_smoothing", "a float in [0, 1)", self.label_smoothing)
+        sigma = self.camera_target_sigma
+        require(isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and math.isfinite(sigma) and sigma >= 0,
+                "model.camera_target_sigma", "a finite float >= 0 (bins; 0 = one-hot targets)", sigma)

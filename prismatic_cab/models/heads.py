@@ -44,6 +44,30 @@ def masked_cross_entropy(logits: torch.Tensor, labels: torch.Tensor, mask: torch
     return losses.sum(), mask.sum()
 
 
+def grid_gaussian_targets(labels: torch.Tensor, bins_per_axis: int, sigma: float) -> torch.Tensor:
+    """Soft targets over a joint ``row * bins_per_axis + col`` grid id (the camera's (pitch, yaw) token): a 2-D
+    Gaussian of sd ``sigma`` bins around each label's cell, renormalised inside the grid; shape (*labels, bins**2).
+
+    Why: a one-hot cross-entropy charges a one-bin miss as much as a turn the wrong way, so the camera head gets no
+    signal for the direction of a turn it has not yet got exactly (the Gaussian-smoothed classification targets of
+    "Stop Regressing", Farebrother et al. 2024)."""
+    cells = torch.arange(bins_per_axis, device=labels.device, dtype=torch.float32)
+    row = (labels // bins_per_axis).unsqueeze(-1).float()
+    col = (labels % bins_per_axis).unsqueeze(-1).float()
+    w_row = torch.exp(-0.5 * ((cells - row) / sigma) ** 2)      # (*labels, bins)
+    w_col = torch.exp(-0.5 * ((cells - col) / sigma) ** 2)
+    joint = (w_row.unsqueeze(-1) * w_col.unsqueeze(-2)).flatten(-2)
+    return joint / joint.sum(-1, keepdim=True)
+
+
+def masked_soft_cross_entropy(logits: torch.Tensor, targets: torch.Tensor,
+                              mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sum and count over ``mask`` of the cross-entropy of ``logits`` (upcast to fp32) against soft ``targets``."""
+    ce = -(targets * torch.log_softmax(logits.float(), -1)).sum(-1)
+    mask = mask.to(ce.dtype)
+    return (ce * mask).sum(), mask.sum()
+
+
 def bpt_position_extras(losses: torch.Tensor, mask: torch.Tensor, correct: torch.Tensor) -> dict[str, torch.Tensor]:
     """Per chunk position i: ``bpt_sum_pos{i}``, ``bpt_count_pos{i}``, ``bpt_correct_pos{i}`` (device tensors).
 

@@ -27,7 +27,12 @@ from prismatic_cab.models.backbone import cache_kwarg
 from prismatic_cab.models.batch import LossParts, PolicyBatch, PolicyOutput
 from prismatic_cab.models.button_heads import build_button_head, button_mode, button_output_layer
 from prismatic_cab.models.embeddings import SuffixEmbedding
-from prismatic_cab.models.heads import COMPLETION_HEADS, masked_cross_entropy
+from prismatic_cab.models.heads import (
+    COMPLETION_HEADS,
+    grid_gaussian_targets,
+    masked_cross_entropy,
+    masked_soft_cross_entropy,
+)
 from prismatic_cab.models.layout import Readout, Segment, SuffixLayout
 
 
@@ -149,9 +154,20 @@ class CaBPolicy(nn.Module):
         parts, extras = self.completion_head.loss(output.completion, batch.bpt_ids, batch.event_offset, step_mask)
         smoothing, action_mask = self.cfg.label_smoothing, self.action_targets(batch)
         parts["button"] = masked_cross_entropy(output.button_logits, batch.button_ids, action_mask, smoothing)
-        parts["mouse"] = masked_cross_entropy(output.mouse_logits, batch.mouse_ids, action_mask, smoothing)
+        parts["mouse"] = self.mouse_loss(output.mouse_logits, batch.mouse_ids, action_mask)
         return LossParts(sums={k: v[0] for k, v in parts.items()}, counts={k: v[1] for k, v in parts.items()},
                          extras=extras)
+
+    def mouse_loss(self, logits: torch.Tensor, labels: torch.Tensor,
+                   mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The camera token's training loss: one-hot (with ``label_smoothing``) or, with ``camera_target_sigma``,
+        against Gaussian targets over the (pitch, yaw) bin grid."""
+        if self.cfg.camera_target_sigma > 0:
+            camera = self.action_tokenizer.camera   # masked steps' ids are clamped into the grid: their loss is dropped
+            targets = grid_gaussian_targets(labels.clamp(0, camera.num_classes - 1), camera.bins_per_axis,
+                                            self.cfg.camera_target_sigma)
+            return masked_soft_cross_entropy(logits, targets, mask)
+        return masked_cross_entropy(logits, labels, mask, self.cfg.label_smoothing)
 
     def target_count(self, batch: PolicyBatch) -> torch.Tensor:
         """Number of targets ``loss`` will sum over, known before the forward pass (for global normalisation)."""

@@ -47,6 +47,7 @@ import torch.distributed as dist
 from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.data.collate import Collator
 from prismatic_cab.data.dataset import CropDataset
+from prismatic_cab.models.heads import masked_cross_entropy
 from prismatic_cab.util.ranking import auroc
 
 #: keeps the dev-example draw apart from every other (seed, ...)-keyed draw
@@ -173,6 +174,8 @@ class DevPass:
                 values += [(correct & (phase == k))[:, 0].sum().float(), (mask & (phase == k))[:, 0].sum().float()]
             values += [correct[:, :1].sum().float(), mask[:, :1].sum().float(),
                        correct[:, 1:].sum().float(), mask[:, 1:].sum().float()]
+        if policy.cfg.camera_target_sigma > 0:   # the soft camera loss's one-hot twin, comparable across runs
+            values += list(masked_cross_entropy(out.mouse_logits, batch.mouse_ids, policy.action_targets(batch)))
         trained = policy.action_targets(batch)[:, 0]   # the loss's action targets at the decision step
         button_right = (policy.button_mode(out.button_logits[:, 0]) == batch.button_ids[:, 0]) & trained
         values += [button_right.sum().float(), trained.sum().float()]
@@ -194,6 +197,8 @@ class DevPass:
             record["dev_bpt_acc_pos0"] = rate(rest[16], rest[17])
             record[f"dev_bpt_acc_pos1_{self.cfg.model.chunk_len - 1}"] = rate(rest[18], rest[19])
         record["dev_button_acc_pos0"] = rate(sums[-2], sums[-1])
+        if self.cfg.model.camera_target_sigma > 0:
+            record["dev_loss_mouse_onehot"] = rate(sums[-4], sums[-3])
         value = auroc(table[:, 0], table[:, 1] > 0) if len(table) else float("nan")
         record["dev_window_auroc"] = None if np.isnan(value) else value
         record["dev_window_rate"] = float(table[:, 1].mean()) if len(table) else None

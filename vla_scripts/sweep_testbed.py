@@ -8,8 +8,9 @@ Every setting trains ``configs/testbed/cab.yaml`` with the same seed, batch, opt
 wall-clock budget of this box (``--minutes``: ``max_steps`` is set from a short timing run of the
 setting, so every run ends its cosine schedule), one after another (never side by side: the curves'
 minutes are the box's). Settings are ``SETTINGS`` below: the published tiny model (224 px, patch 32,
-frozen random vision tower) and the registered ``paligemma-testbed`` (112 px, patch 14, trained 4-layer
-vision tower, wider decoder), each on each data volume. Writes ``OUT/<setting>/`` (run dirs),
+frozen random vision tower), the registered ``paligemma-testbed`` (112 px, patch 14, trained 4-layer
+vision tower, wider decoder) and ``paligemma-tiny-wide`` (the tiny model's 224 px / patch 32 at twice its width,
+vision trained), each on each data volume (``--models`` picks some). Writes ``OUT/<setting>/`` (run dirs),
 ``OUT/curves_minutes.png`` (training loss, dev loss, dev window AUROC, dev position-0 BPT accuracy vs
 minutes), ``OUT/summary.json`` and ``OUT/summary.md`` (per setting: steps, samples/s, FLOP efficiency
 against this box's fp32 matmul measured in the same run, last dev metrics). Last line: JSON.

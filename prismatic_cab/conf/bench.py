@@ -133,6 +133,7 @@ class GpuCheckConfig:
 SWEEP_MODELS: dict[str, tuple[tuple[str, ...], int]] = {
     "tiny": (("--model.backbone.type", "paligemma-tiny", "--model.freeze_vision", "true"), 224),
     "testbed": (("--model.backbone.type", "paligemma-testbed", "--model.freeze_vision", "false"), 112),
+    "wide": (("--model.backbone.type", "paligemma-tiny-wide", "--model.freeze_vision", "false"), 224),
 }
 
 

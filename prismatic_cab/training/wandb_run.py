@@ -9,7 +9,8 @@ checkpoint's train state, and passes it with ``resume="allow"`` on every resume.
 What a killed process had handed to wandb is unknown to it: wandb writes the row of a step only once a later
 step is logged (or at finish), and buffers its ``.wandb`` file (offline) or its upload (online) for seconds,
 so a kill loses a tail of what was logged. What survives is a prefix of the history, so a resume asks how far
-it reaches -- the server's ``starting_step`` online, the earlier offline files of the same id offline
+it reaches -- the step wandb's resumed run continues from (``run.step`` right after init: wandb 0.32
+removed ``starting_step``) online, the earlier offline files of the same id offline
 (``offline_history``) -- replays the ``metrics.jsonl`` records it keeps beyond that step, and does not send
 new records up to it again. Every step of ``metrics.jsonl`` thus reaches the run once, under the same names.
 Records that share a step (a training record and a dev-pass record) become one row: ``step=`` without
@@ -147,7 +148,10 @@ class WandbRun:
         except Exception as err:  # wandb's UsageError/CommError (no login, no network): one line, not a traceback
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise ValueError(f"wandb.mode {cfg.mode!r}: wandb.init failed ({first})") from None
-        server = self.run.starting_step - 1 if resumed and self.run.starting_step else -1
+        # ``run.step`` is the step of the next ``log()``: right after a resumed init, where the server's history
+        # ends (0 offline, where ``earlier`` tells instead); exists on wandb 0.17 through 0.32+
+        next_step = self.run.step if resumed else 0
+        server = next_step - 1 if next_step else -1
         self.durable = max(earlier, server)  # steps up to here are in the run already
         self.step = self.durable
         if resumed:

@@ -18,7 +18,7 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(PY) vla_scripts/run_demo.py --out runs/demo
 
-# the testbed study of issue 11, full preset (sized for <= 90 minutes on 2 cores; resumes from its done markers)
+# the testbed study, full preset (issue 18: sized for <= 4 hours on 2 cores; resumes from its done markers)
 study: $(STAMP)
 	$(PY) vla_scripts/run_study.py --preset full --out runs/study
 

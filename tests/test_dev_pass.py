@@ -12,7 +12,7 @@ from test_training import ROOT, base_args, in_process, torchrun
 
 from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.models.button_heads import FactorisedButtonHead
-from prismatic_cab.training.dev_pass import action_controls, dev_example_indices, phase_of
+from prismatic_cab.training.dev_pass import PHASES, action_controls, dev_example_indices, phase_of
 from prismatic_cab.training.distributed import init_distributed
 from prismatic_cab.util.ranking import auroc
 
@@ -51,11 +51,42 @@ def test_dev_pass_logs_every_interval_and_the_last_step_and_leaves_training_bit_
     ctx = init_distributed("cpu", "gloo")
     try:
         again = with_dev.dev.run(with_dev.policy, 5)
+        expected = by_hand(with_dev)
     finally:
         ctx.teardown()
     assert {k: v for k, v in again.items() if k != "dev_seconds"} == \
         {k: v for k, v in dev_b[-1].items() if k != "dev_seconds"}
+    # and each figure is the one its name says: one forward over all dev examples, counted here by hand
+    assert expected["dev_bpt_acc_pos0"] != expected["dev_bpt_acc_pos1_5"]   # so a swap of the two would show
+    assert {k: again[k] for k in expected} == pytest.approx(expected, abs=1e-5)
     assert plain.dev is None
+
+
+def by_hand(strategy) -> dict:
+    """The dev record's BPT accuracies and loss parts, recomputed from one forward over all its dev examples."""
+    dev, policy = strategy.dev, strategy.policy
+    batch = dev.collate([dev.dataset[int(i)] for i in dev.indices])
+    modes = [(m, m.training) for m in policy.modules()]
+    policy.eval()
+    with torch.no_grad():
+        out = policy(batch)
+        parts = policy.loss(out, batch)
+    for module, mode in modes:
+        module.training = mode
+    mask = batch.step_mask
+    correct = (out.completion.argmax(-1) == batch.bpt_ids) & mask
+    phases = phase_of(batch.bpt_ids, policy.completion_head.vocab)
+    rate = lambda hit, seen: float(hit.sum() / seen.sum()) if seen.any() else None  # noqa: E731
+    expected = {"dev_bpt_acc_pos0": rate(correct[:, 0], mask[:, 0]),
+                "dev_bpt_acc_pos1_5": rate(correct[:, 1:], mask[:, 1:])}
+    for k, phase in enumerate(PHASES):
+        hit, seen = correct & (phases == k), mask & (phases == k)
+        expected[f"dev_bpt_acc_{phase}"] = rate(hit, seen)
+        expected[f"dev_bpt_acc_pos0_{phase}"] = rate(hit[:, 0], seen[:, 0])
+    for name in parts.sums:
+        expected[f"dev_loss_{name}"] = float(parts.sums[name] / parts.counts[name])
+    expected["dev_loss"] = float(sum(parts.sums.values()) / sum(parts.counts.values()))
+    return expected
 
 
 def test_two_ranks_give_the_same_training_losses_with_the_dev_pass_and_the_same_dev_metrics(demo_shards, dev_shards,

@@ -105,7 +105,7 @@ class DevPass:
 
     def __init__(self, cfg, ctx, dataset: CropDataset, collate: Collator, is_bpt: bool) -> None:
         self.cfg, self.ctx, self.dataset, self.collate, self.bpt = cfg, ctx, dataset, collate, is_bpt
-        self.parts: list[str] = []   # the loss parts, in the order of the summed vector (set by the first batch)
+        self.names: list[str] = []   # the tallies' names, in the order of the summed vector (set by the first batch)
         self.indices = dev_example_indices(len(dataset), cfg.dev_examples, cfg.seed)
         self.controls = action_controls(dataset, self.indices)
         per_rank = cfg.per_device_batch_size
@@ -141,7 +141,8 @@ class DevPass:
         return self._record(step, host, table[table[:, 2] > 0], time.perf_counter() - start)
 
     def _evaluate(self, policy) -> tuple[torch.Tensor, torch.Tensor]:
-        """Local sums (in ``self.keys`` order) and (rows, 3) per-example [score, in-window, valid] of this rank."""
+        """Local tallies (``self.names`` order, (sum, count) each, flat) and (rows, 3) per-example [score,
+        in-window, valid] of this rank."""
         device, sums, rows = self.ctx.device, None, []
         for batch_rows in self.rank_rows:
             real = batch_rows >= 0
@@ -150,8 +151,9 @@ class DevPass:
             weight = torch.as_tensor(real, device=device)
             batch.step_mask &= weight[:, None]   # the loss's action targets follow (policy.action_targets)
             out = policy(batch)
-            parts = policy.loss(out, batch)
-            local = self._sums(policy, out, batch, parts)
+            tallies = self._tallies(policy, out, batch, policy.loss(out, batch))
+            self.names = list(tallies)
+            local = torch.stack([value for pair in tallies.values() for value in pair])
             sums = local if sums is None else sums + local
             score = policy.completion_score(out.completion)[:, 0].float()
             in_window = batch.event_offset[:, 0].abs() <= WINDOW_DELTA
@@ -159,46 +161,48 @@ class DevPass:
             rows.append(torch.stack([score, in_window.float(), valid.float()], dim=1))
         return sums, torch.cat(rows)
 
-    def _sums(self, policy, out, batch, parts) -> torch.Tensor:
-        """Loss sums / counts per part, then BPT correct / count by phase and by position 0 vs later."""
-        self.parts = sorted(parts.sums)
-        values = [parts.sums[n].float().detach() for n in self.parts] + [parts.counts[n].float() for n in self.parts]
+    def _tallies(self, policy, out, batch, parts) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Named (sum, count) pairs: the loss parts (``loss_<part>``), BPT correct / count by phase and by position
+        0 vs later, the one-hot camera loss beside a soft one, the decision step's button hits. Named so the record
+        reads each by its name, not by where it sits in the all-reduced vector."""
+        tallies = {f"loss_{name}": (parts.sums[name].float().detach(), parts.counts[name].float())
+                   for name in sorted(parts.sums)}
+        count = lambda hit, seen: (hit.sum().float(), seen.sum().float())  # noqa: E731
         if self.bpt:
-            vocab = policy.completion_head.vocab
             mask = batch.step_mask
             correct = (out.completion.argmax(-1) == batch.bpt_ids) & mask
-            phase = phase_of(batch.bpt_ids, vocab)
-            for k in range(len(PHASES)):
-                values += [(correct & (phase == k)).sum().float(), (mask & (phase == k)).sum().float()]
-            for k in range(len(PHASES)):   # position 0 only: read from frames and instruction alone
-                values += [(correct & (phase == k))[:, 0].sum().float(), (mask & (phase == k))[:, 0].sum().float()]
-            values += [correct[:, :1].sum().float(), mask[:, :1].sum().float(),
-                       correct[:, 1:].sum().float(), mask[:, 1:].sum().float()]
+            phase_ids = phase_of(batch.bpt_ids, policy.completion_head.vocab)
+            for k, phase in enumerate(PHASES):   # and at position 0 only: read from frames and instruction alone
+                hit, seen = correct & (phase_ids == k), mask & (phase_ids == k)
+                tallies[f"bpt_{phase}"], tallies[f"bpt_pos0_{phase}"] = count(hit, seen), count(hit[:, 0], seen[:, 0])
+            tallies["bpt_pos0"] = count(correct[:, :1], mask[:, :1])
+            tallies["bpt_later"] = count(correct[:, 1:], mask[:, 1:])
+        targets = policy.action_targets(batch)   # the loss's action targets
         if policy.cfg.camera_target_sigma > 0:   # the soft camera loss's one-hot twin, comparable across runs
-            values += list(masked_cross_entropy(out.mouse_logits, batch.mouse_ids, policy.action_targets(batch)))
-        trained = policy.action_targets(batch)[:, 0]   # the loss's action targets at the decision step
+            tallies["mouse_onehot"] = masked_cross_entropy(out.mouse_logits, batch.mouse_ids, targets)
+        trained = targets[:, 0]   # at the decision step
         button_right = (policy.button_mode(out.button_logits[:, 0]) == batch.button_ids[:, 0]) & trained
-        values += [button_right.sum().float(), trained.sum().float()]
-        return torch.stack(values)
+        tallies["button_pos0"] = count(button_right, trained)
+        return {name: (hit.float(), seen.float()) for name, (hit, seen) in tallies.items()}
 
     def _record(self, step: int, sums: np.ndarray, table: np.ndarray, seconds: float) -> dict:
-        n = len(self.parts)
-        part_sums, part_counts = sums[:n], sums[n:2 * n]
-        record = {"step": step, "dev_loss": float(part_sums.sum() / max(part_counts.sum(), 1.0))}
-        for name, s, c in zip(self.parts, part_sums, part_counts):
+        tally = {name: (sums[2 * i], sums[2 * i + 1]) for i, name in enumerate(self.names)}
+        rate = lambda name: None if tally[name][1] == 0 else float(tally[name][0] / tally[name][1])  # noqa: E731
+        losses = {name[len("loss_"):]: pair for name, pair in tally.items() if name.startswith("loss_")}
+        total = sum(s for s, _ in losses.values()), sum(c for _, c in losses.values())
+        record = {"step": step, "dev_loss": float(total[0] / max(total[1], 1.0))}
+        for name, (s, c) in losses.items():
             record[f"dev_loss_{name}"] = float(s / max(c, 1.0))
         record.update(self.controls)
-        rate = lambda hit, count: None if count == 0 else float(hit / count)  # noqa: E731
         if self.bpt:
-            rest = sums[2 * n:]
-            for k, phase in enumerate(PHASES):
-                record[f"dev_bpt_acc_{phase}"] = rate(rest[2 * k], rest[2 * k + 1])
-                record[f"dev_bpt_acc_pos0_{phase}"] = rate(rest[8 + 2 * k], rest[9 + 2 * k])
-            record["dev_bpt_acc_pos0"] = rate(rest[16], rest[17])
-            record[f"dev_bpt_acc_pos1_{self.cfg.model.chunk_len - 1}"] = rate(rest[18], rest[19])
-        record["dev_button_acc_pos0"] = rate(sums[-2], sums[-1])
+            for phase in PHASES:
+                record[f"dev_bpt_acc_{phase}"] = rate(f"bpt_{phase}")
+                record[f"dev_bpt_acc_pos0_{phase}"] = rate(f"bpt_pos0_{phase}")
+            record["dev_bpt_acc_pos0"] = rate("bpt_pos0")
+            record[f"dev_bpt_acc_pos1_{self.cfg.model.chunk_len - 1}"] = rate("bpt_later")
+        record["dev_button_acc_pos0"] = rate("button_pos0")
         if self.cfg.model.camera_target_sigma > 0:
-            record["dev_loss_mouse_onehot"] = rate(sums[-4], sums[-3])
+            record["dev_loss_mouse_onehot"] = rate("mouse_onehot")
         value = auroc(table[:, 0], table[:, 1] > 0) if len(table) else float("nan")
         record["dev_window_auroc"] = None if np.isnan(value) else value
         record["dev_window_rate"] = float(table[:, 1].mean()) if len(table) else None

@@ -7,6 +7,8 @@
 # usage: NAME=sig1 WT=/work/exp/wt_full4 ST=/work/exp/full4/study bash run_lever.sh --model.camera_target_sigma 1.0
 PY=/work/main/.venv/bin/python; export PYTHONPATH=$WT OMP_NUM_THREADS=1; L=$(dirname $ST)/levers; mkdir -p $L
 T="[craft:crafting_table, craft:stick, combat:cow, combat:chicken, mine:oak_log, mine:iron_ore, smelt:iron_ingot, smelt:cooked_beef]"
+# a training cut off (a session's end) resumes from its latest checkpoint; a fresh one overwrites a partial folder
+resume_or_overwrite() { [ -f $L/train_$NAME/checkpoints/latest ] && echo --resume true || echo --overwrite true; }
 stamp() { echo "$(date -u +%FT%TZ) $*" >> $L/timeline.txt; }
 stamp start $NAME at $(git -C $WT rev-parse --short HEAD), flags: "$@"
 [ -f $L/train_$NAME/.done ] || { $PY -m torch.distributed.run --standalone --nproc_per_node=2 $WT/vla_scripts/train.py \
@@ -14,7 +16,7 @@ stamp start $NAME at $(git -C $WT rev-parse --short HEAD), flags: "$@"
     --max_steps 6000 --global_batch_size 16 --per_device_batch_size 8 --save_interval 1000 --log_interval 200 \
     --data.num_workers 0 --dev_shards $ST/data/dev_shards --dev_interval 1200 --dev_examples 512 --optimizer.lr 0.003 \
     --model.freeze_vision false --data.post_event_actions false --model.num_frames 1 --data.task_balance true \
-    --model.backbone.type paligemma-tiny-wide --overwrite true "$@" > $L/train_$NAME.log 2>&1 \
+    --model.backbone.type paligemma-tiny-wide $(resume_or_overwrite) "$@" > $L/train_$NAME.log 2>&1 \
     && touch $L/train_$NAME/.done; } || exit 1
 [ -d $L/exports/$NAME ] || $PY $WT/vla_scripts/export.py --checkpoint $L/train_$NAME/checkpoints/latest \
     --out $L/exports/$NAME > $L/export_$NAME.log 2>&1 || exit 1

@@ -66,13 +66,10 @@ def by_hand(strategy) -> dict:
     """The dev record's BPT accuracies and loss parts, recomputed from one forward over all its dev examples."""
     dev, policy = strategy.dev, strategy.policy
     batch = dev.collate([dev.dataset[int(i)] for i in dev.indices])
-    modes = [(m, m.training) for m in policy.modules()]
-    policy.eval()
+    policy.eval()   # as the pass runs it; the caller trains this policy no further
     with torch.no_grad():
         out = policy(batch)
         parts = policy.loss(out, batch)
-    for module, mode in modes:
-        module.training = mode
     mask = batch.step_mask
     correct = (out.completion.argmax(-1) == batch.bpt_ids) & mask
     phases = phase_of(batch.bpt_ids, policy.completion_head.vocab)

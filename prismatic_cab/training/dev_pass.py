@@ -179,11 +179,12 @@ class DevPass:
             tallies["bpt_later"] = count(correct[:, 1:], mask[:, 1:])
         targets = policy.action_targets(batch)   # the loss's action targets
         if policy.cfg.camera_target_sigma > 0:   # the soft camera loss's one-hot twin, comparable across runs
-            tallies["mouse_onehot"] = masked_cross_entropy(out.mouse_logits, batch.mouse_ids, targets)
+            loss_sum, loss_count = masked_cross_entropy(out.mouse_logits, batch.mouse_ids, targets)
+            tallies["mouse_onehot"] = (loss_sum.float(), loss_count.float())
         trained = targets[:, 0]   # at the decision step
         button_right = (policy.button_mode(out.button_logits[:, 0]) == batch.button_ids[:, 0]) & trained
         tallies["button_pos0"] = count(button_right, trained)
-        return {name: (hit.float(), seen.float()) for name, (hit, seen) in tallies.items()}
+        return tallies
 
     def _record(self, step: int, sums: np.ndarray, table: np.ndarray, seconds: float) -> dict:
         tally = {name: (sums[2 * i], sums[2 * i + 1]) for i, name in enumerate(self.names)}

@@ -144,6 +144,9 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
         assert [r["step"] for r in dev] == [5, 10] and dev[-1]["dev_window_auroc"] is not None, m
     choice = json.loads((out / "select" / "choice.json").read_text())
     assert choice["by"].startswith("step AP") and all("step_ap" in row for row in choice["f1"].values())
+    first, second = (choice["f1"][name] for name, _ in get_preset("smoke").sweep)
+    assert first["step_ap_minus_first"] is None and set(second["step_ap_minus_first"]) == {"diff", "ci"}
+    assert "Decided" in report or "Not decided" in report
     e1 = json.loads((out / "e1" / "results.json").read_text())
     assert "always_fire_f1" in e1 and all("oneshot" in r["test"] for r in e1["methods"].values())
     assert "Always-fire F1 on this bank" in (out / "e1" / "table.md").read_text()

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import random
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from prismatic_cab.eval.core.e1 import calibrate_and_evaluate
+from prismatic_cab.eval.core.results import E1Results
 from prismatic_cab.eval.core.scores_io import ScoreFileError, ScoreRecord, read_scores, write_scores
-from prismatic_cab.study import stages
+from prismatic_cab.study import report, stages
 from prismatic_cab.study.presets import get_preset
 from prismatic_cab.study.runner import StageError
 from prismatic_cab.study.stages import SelectionChoice, SettingScore, TrainRun, write_control_scores
@@ -81,7 +84,7 @@ def test_train_runs_and_the_selection_round_trip(tmp_path):
     run = TrainRun.of(run_dir)
     assert (run.step, run.loss, run.bpt_accuracy, run.metrics) == (10, 0.5, None, str(run_dir / "metrics.jsonl"))
     assert TrainRun.from_json(run.to_json(), "run") == run
-    score = SettingScore(0.3, [0.2, 0.4], 0.7, 0.5, [0.4, 0.6], 0.6, [0.5, 0.7], 0.55)
+    score = SettingScore(0.3, [0.2, 0.4], 0.7, 0.5, [0.4, 0.6], 0.6, [0.5, 0.7], 0.55, None)
     choice = SelectionChoice("lr_low", ["--lr", "1e-4"], "cab", "step AP", 0.4, 0.1, {"lr_low": score},
                              {"lr_low": run.to_json()})
     data = json.loads(json.dumps(choice.to_json()))
@@ -90,6 +93,46 @@ def test_train_runs_and_the_selection_round_trip(tmp_path):
     del data["f1"]["lr_low"]["dev_f1"]
     with pytest.raises(StageError, match=r"choice\.json: f1\.lr_low: missing field 'dev_f1'"):
         SelectionChoice.from_json(data, "choice.json")
+
+
+def selection_records(split, seed):
+    """Two settings' full readouts on one bank: ``sharp`` peaks at t*, ``vague`` only drifts up after it."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for task in ("craft:stick", "mine:oak_log"):
+        for i in range(8):
+            t_star = int(rng.integers(20, 60)) if i % 4 else None
+            noise = rng.random(100)
+            sharp, vague = noise * 0.5, noise.copy()
+            if t_star is not None:
+                sharp[t_star - 3:t_star + 4] += 2.0
+                vague[t_star:] += 0.3
+            ep = f"{split}-{task}-{i}"
+            out += [ScoreRecord("vague/full", ep, task, t_star, vague), ScoreRecord("sharp/full", ep, task, t_star,
+                                                                                     sharp)]
+    return out
+
+
+def test_the_selection_reports_whether_its_bank_decides_the_pick():
+    """The chosen setting's paired AP difference to the first one: signed as chosen - first, its CI decides."""
+    _, res = calibrate_and_evaluate(selection_records("dev", 0), selection_records("test", 1), "unused",
+                                    bootstrap=300, seed=0)
+    results = E1Results.from_json(res, "results")
+    first, best = SettingScore.of(results, "vague", "vague"), SettingScore.of(results, "sharp", "vague")
+    assert first.step_ap_minus_first is None
+    d = best.step_ap_minus_first
+    assert d["diff"] == pytest.approx(best.step_ap - first.step_ap) and d["diff"] > 0.1
+    assert d["ci"][0] <= d["diff"] <= d["ci"][1] and best.decided_against_first()
+    choice = SelectionChoice("sharp", [], "cab_when", "step AP", 0.8, 0.1, {"vague": first, "sharp": best}, {})
+    assert report.selection_verdict(choice, "vague").startswith("Decided: sharp's")
+    tie = replace(best, step_ap_minus_first={"diff": 0.01, "ci": [-0.02, 0.05]})
+    assert tie.decided_against_first() is False
+    assert replace(best, step_ap_minus_first={"diff": -0.1, "ci": [-0.2, -0.05]}).decided_against_first()
+    choice = replace(choice, f1={"vague": first, "sharp": tie})
+    assert "Not decided" in report.selection_verdict(choice, "vague") and "+1.0 [-2.0, +5.0]" in \
+        report.selection_verdict(choice, "vague")
+    with pytest.raises(StageError, match="E1 reference is 'vague/full', expected the first setting's sharp/full"):
+        SettingScore.of(results, "vague", "sharp")
 
 
 def test_chosen_setting_reads_the_select_stage_choice(tmp_path):

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
+from prismatic_cab.eval.core.e1 import diff_cell
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.claims import claims, e1_cell, method_key, pct, scripted_overrun, with_ci
@@ -102,18 +103,44 @@ def _e2_rows(results: E2Results, cols: tuple[str, ...]) -> list[str]:
 
 
 def selection_section(choice: SelectionChoice) -> list[str]:
+    first = next(iter(choice.f1), choice.setting)
     L = ["## Setting selection (select stage: the sweep method on two dev-split banks)", "",
          f"Chosen: **{choice.setting}** (`{' '.join(choice.overrides)}`), by {choice.by}.",
          f"Selection bank 2: always-fire F1 {pct(choice.always_fire_f1)}, in-window step base rate "
          f"{_num(choice.base_rate, 3)} (the AP of a constant score).", "",
-         "| setting | step AP | step AUROC | one-shot F1 | F1 | calibration-bank F1 | samples/s | training loop s |",
-         "|---|---|---|---|---|---|---|---|"]
+         f"| setting | step AP | ΔAP vs {first} (paired, x100) | step AUROC | one-shot F1 | F1 | calibration-bank F1 "
+         "| samples/s | training loop s |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for name, row in choice.f1.items():
         t = train_stats(TrainRun.from_json(choice.training[name], f"select: training.{name}").metrics)
-        L.append(f"| {name} | {_num(row.step_ap, 3)} | {_num(row.step_auroc, 3)} | "
-                 f"{with_ci(row.oneshot_f1, row.oneshot_f1_ci)} | {with_ci(row.f1, row.ci)} | "
-                 f"{pct(row.dev_f1)} | {_num(t['samples_per_s'])} | {_num(t['train_seconds'])} |")
-    return L + [""]
+        L.append(f"| {name} | {_num(row.step_ap, 3)} | {_ap_diff(row.step_ap_minus_first)} | "
+                 f"{_num(row.step_auroc, 3)} | {with_ci(row.oneshot_f1, row.oneshot_f1_ci)} | "
+                 f"{with_ci(row.f1, row.ci)} | {pct(row.dev_f1)} | {_num(t['samples_per_s'])} | "
+                 f"{_num(t['train_seconds'])} |")
+    return L + ["", selection_verdict(choice, first), ""]
+
+
+def selection_verdict(choice: SelectionChoice, first: str) -> str:
+    """Whether the bank decides the pick: the paired AP difference of the chosen setting to the first one."""
+    if choice.setting == first:
+        others = [n for n, row in choice.f1.items() if n != first]
+        decided = [n for n in others if choice.f1[n].decided_against_first()]
+        if not others:
+            return "One setting: nothing to decide."
+        if len(decided) == len(others):
+            return f"Decided: every other setting's paired AP difference to {first} has its CI below 0."
+        return (f"Not decided against {', '.join(n for n in others if n not in decided)}: the paired AP "
+                "difference's CI holds 0, so the pick is the point value (a tie at this bank's size).")
+    verdict = choice.f1[choice.setting].decided_against_first()
+    if verdict:
+        return f"Decided: {choice.setting}'s paired AP difference to {first} has its CI above 0."
+    return (f"Not decided: {choice.setting}'s paired AP difference to {first} has a CI that holds 0 "
+            f"({_ap_diff(choice.f1[choice.setting].step_ap_minus_first)}), so the pick is the point value "
+            "(a tie at this bank's size; a larger selection bank would decide it).")
+
+
+def _ap_diff(d: dict | None) -> str:
+    return "ref" if d is None else diff_cell(d)
 
 
 def _num(x, digits: int = 1) -> str:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, MethodResult, require_fields
+from prismatic_cab.eval.core.results import CONSTANT_CONTROL, E1Results, MethodId, require_fields
 from prismatic_cab.eval.core.scores_io import group_by_method, read_scores, write_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.presets import BPT_METHODS, METHODS, SWEEP_METHOD, StudyPreset
@@ -58,7 +58,11 @@ class TrainRun:
 
 @dataclass(frozen=True)
 class SettingScore:
-    """One sweep setting's detection on selection bank 2 (its full readout's E1 row)."""
+    """One sweep setting's detection on selection bank 2 (its full readout's E1 row).
+
+    ``step_ap_minus_first``: this setting's step AP minus the first setting's on the same resampled episodes
+    (``{"diff", "ci"}``; None for the first setting), so a pick by point AP can be told apart from a tie.
+    """
 
     step_ap: float | None
     step_ap_ci: list | None
@@ -68,13 +72,24 @@ class SettingScore:
     f1: float | None
     ci: list | None
     dev_f1: float | None
+    step_ap_minus_first: dict | None
 
-    FIELDS = ("step_ap", "step_ap_ci", "step_auroc", "oneshot_f1", "oneshot_f1_ci", "f1", "ci", "dev_f1")
+    FIELDS = ("step_ap", "step_ap_ci", "step_auroc", "oneshot_f1", "oneshot_f1_ci", "f1", "ci", "dev_f1",
+              "step_ap_minus_first")
 
     @classmethod
-    def of(cls, row: MethodResult) -> SettingScore:
+    def of(cls, results: E1Results, setting: str, first: str) -> SettingScore:
+        row = results.row(MethodId(setting, "full"))
         return cls(row.test.step_ap, row.ci_of("step_ap"), row.test.step_auroc, row.test.oneshot.f1,
-                   row.ci_of("oneshot_f1"), row.test.f1, row.ci_of("f1"), row.dev.get("f1"))
+                   row.ci_of("oneshot_f1"), row.test.f1, row.ci_of("f1"), row.dev.get("f1"),
+                   None if setting == first else minus_first(results, setting, first))
+
+    def decided_against_first(self) -> bool | None:
+        """Whether the paired CI of the AP difference to the first setting excludes 0 (None: no CI)."""
+        ci = (self.step_ap_minus_first or {}).get("ci")
+        if not ci or ci[0] is None or ci[1] is None:
+            return None
+        return ci[0] > 0 or ci[1] < 0
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in self.FIELDS}
@@ -83,6 +98,18 @@ class SettingScore:
     def from_json(cls, d: object, where: str) -> SettingScore:
         d = require_fields(d, cls.FIELDS, where, StageError)
         return cls(*(d[k] for k in cls.FIELDS))
+
+
+def minus_first(results: E1Results, setting: str, first: str) -> dict:
+    """``setting``'s paired step AP difference to ``first`` from E1 results whose reference is ``first``'s full row
+    (those hold first - setting: the sign and the CI's ends flip)."""
+    if results.reference != str(MethodId(first, "full")):
+        raise StageError(f"select: the E1 reference is {results.reference!r}, expected the first setting's "
+                         f"{MethodId(first, 'full')} (the paired AP differences are against it)")
+    d = results.paired_of(MethodId(setting, "full"))["step_ap"]
+    lo, hi = d["ci"]
+    return {"diff": None if d["diff"] is None else -d["diff"],
+            "ci": [None if hi is None else -hi, None if lo is None else -lo]}
 
 
 @dataclass(frozen=True)
@@ -229,7 +256,7 @@ def stage_select(out: Path, p: StudyPreset) -> tuple[list[list[str]], dict]:
           "--out", str(sel / "e1"), "--recalibrate", "true", *THREADS]
     run_commands("select", out, [("e1", e1)], 1)
     results = E1Results.load(sel / "e1" / "results.json")
-    scores = {n: SettingScore.of(results.row(MethodId(n, "full"))) for n in names}
+    scores = {n: SettingScore.of(results, n, names[0]) for n in names}
     best = max(names, key=lambda n: (scores[n].step_ap if scores[n].step_ap is not None else -1.0, -names.index(n)))
     choice = SelectionChoice(best, list(dict(p.sweep)[best]), SWEEP_METHOD,
                              "step AP of the full readout on selection bank 2 (dev split; experts + the sweep's "

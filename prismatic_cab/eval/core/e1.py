@@ -413,12 +413,13 @@ def _paired_lines(results: E1Results) -> list[str]:
                  "minus each method; [2.5, 97.5] percentiles.", "",
              "| Difference | ΔF1 | ΔFP | ΔR_worst | ΔOne-shot F1 | ΔStep AP (×100) |", "|---|---|---|---|---|---|"]
     for name, d in results.paired.items():
-        cells = [_diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst", "oneshot_f1", "step_ap")]
+        cells = [diff_cell(d[k]) for k in ("f1", "false_completion", "r_worst", "oneshot_f1", "step_ap")]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
-def _diff_cell(d: Mapping) -> str:
+def diff_cell(d: Mapping) -> str:
+    """A paired difference ``{"diff", "ci"}`` (fractions) as signed percentage points with its CI."""
     if d["diff"] is None:
         return "n/a"
     lo, hi = d["ci"]

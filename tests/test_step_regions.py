@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prismatic_cab.eval.core.step_regions import region_summary, step_regions
+from prismatic_cab.eval.core.step_regions import late_by_distance, region_summary, step_regions
 
 
 def test_regions_follow_the_e1_window_and_are_clipped_to_the_episode():
@@ -23,6 +23,22 @@ def test_each_negative_region_gets_its_own_auroc_and_mean():
         {"window": 41, "early": 30, "late": 129, "no_event": 100}
     assert out["auroc_vs_early"] == 1.0 and out["auroc_vs_late"] == 0.0 and out["auroc_vs_no_event"] == 0.5
     assert out["late"]["mean_score"] == pytest.approx(2.0) and out["window"]["mean_score"] == pytest.approx(1.0)
+
+
+def test_late_steps_are_ranked_by_their_distance_to_t_star():
+    """Window 1.0; late steps 2.0 up to t* + 80, 0.0 after: only the first bin outranks the window."""
+    t_star, length = 50, 400
+    scores = np.ones(length)
+    scores[t_star + 21:t_star + 81] = 2.0
+    scores[t_star + 81:] = 0.0
+    out = late_by_distance([scores, np.full(50, 5.0)], [t_star, None], edges=(80, 200))
+    assert list(out) == ["20-80", "80-200", "200-end"]
+    assert [out[k]["steps"] for k in out] == [60, 120, length - t_star - 201]
+    assert [out[k]["auroc_vs_window"] for k in out] == [0.0, 1.0, 1.0]   # the no-event stream is in no bin
+    assert out["20-80"]["mean_score"] == pytest.approx(2.0)
+    assert late_by_distance([np.ones(60)], [50], edges=(80,))["80-end"]["auroc_vs_window"] is None
+    with pytest.raises(ValueError, match="increasing distances above the window's 20"):
+        late_by_distance([scores], [t_star], edges=(10, 80))
 
 
 def test_undefined_without_window_steps():

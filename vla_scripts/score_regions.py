@@ -5,9 +5,11 @@
 
 Reads an E1 score file (``evaluate.py`` writes ``scores_dev.jsonl`` / ``scores_test.jsonl``) and prints one JSON
 line per method: steps and mean score per region and the AUROC of the window against each other region
-(``prismatic_cab.eval.core.step_regions``). ``--by_task true`` adds one line per (method, task), each with its own
-``step_auroc`` (window against every other step of that task): one global theta meets every task's score scale,
-so a task whose window never rises above the others' post-event stretch shows here. ``--bank`` (the bank the scores
+(``prismatic_cab.eval.core.step_regions``), and the window against the late steps by their distance t - t*
+(``late_by_distance``: does the ranking fail only past the training crops' end?). ``--by_task true`` adds one
+line per (method, task), each with its own ``step_auroc`` (window against every other step of that task): one
+global theta meets every task's score scale, so a task whose window never rises above the others' post-event
+stretch shows here. ``--bank`` (the bank the scores
 were computed on) adds one line per (method, source) of the no-event episodes, a source being the episode's behaviour
 kind and task group (``expert/craft``, ``export/craft``: a trained policy's failing craft rollouts), with the AUROC of
 all window steps against that source's steps. Numpy only: no model is loaded.
@@ -23,7 +25,7 @@ from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.scripts import ScoreRegionsConfig
 from prismatic_cab.eval.core.scores_io import group_by_method, read_scores
 from prismatic_cab.eval.core.step_ranking import step_metrics
-from prismatic_cab.eval.core.step_regions import no_event_by_source, region_summary
+from prismatic_cab.eval.core.step_regions import late_by_distance, no_event_by_source, region_summary
 from prismatic_cab.eval.detection.bank import Bank
 from prismatic_cab.util.cli import run_cli
 
@@ -39,6 +41,7 @@ def main(argv: Sequence[str]) -> dict:
     for method in cfg.methods or sorted(by_method):
         recs = by_method[method]
         out[method] = region_summary([r.scores for r in recs], [r.t_star for r in recs])
+        out[method]["late_by_distance"] = late_by_distance([r.scores for r in recs], [r.t_star for r in recs])
         print(json.dumps({"method": method, **out[method]}))
         if cfg.by_task:
             for task in sorted({r.task for r in recs}):

@@ -7,6 +7,8 @@ event (it fires on activity that never completes). One AUROC per kind, and the m
 which lever to pull. Regions use the E1 window |t - t*| <= Delta; AUROC counts ties one half (``util.ranking``).
 ``no_event_by_source`` splits the no-event steps once more, by where their episodes came from (a bank's behaviour
 kind and task group): a pooled no-event AUROC hides that a detector fires on one behaviour only.
+``late_by_distance`` splits the late steps by their distance t - t*: whether the ranking fails only past the end
+of the training crops (t* + K + post_buffer) or everywhere after the window says which data lever can help.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from prismatic_cab.eval.core.metrics import DELTA, nan_to_none, window_bounds
 from prismatic_cab.util.ranking import auroc
 
 REGIONS = ("window", "early", "late", "no_event")
+#: the right edges of the late steps' distance bins (t - t*): the study's crops end at t* + 30, post_buffer 60's at
+#: t* + 80; the last bin takes every later step
+LATE_EDGES = (80, 200, 400)
 
 
 def step_regions(length: int, t_star: int | None, delta: int = DELTA) -> np.ndarray:
@@ -74,4 +79,34 @@ def no_event_by_source(scores: Sequence[np.ndarray], t_stars: Sequence[int | Non
         steps = np.concatenate(part)
         out[source] = {"episodes": len(part), "steps": int(steps.size), "mean_score": nan_to_none(float(steps.mean())),
                        "auroc_vs_window": window_auroc(window, steps)}
+    return out
+
+
+def late_by_distance(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], edges: Sequence[int] = LATE_EDGES,
+                     delta: int = DELTA) -> dict:
+    """``{"<lo>-<hi>": {"steps", "mean_score", "auroc_vs_window"}}``: all window steps against the late steps whose
+    distance t - t* lies in (lo, hi] (bins from the window's end ``delta`` through ``edges``; the last is open)."""
+    if len(scores) != len(t_stars):
+        raise ValueError(f"{len(scores)} score streams but {len(t_stars)} t* values")
+    if list(edges) != sorted(set(edges)) or (edges and edges[0] <= delta):
+        raise ValueError(f"edges: expected increasing distances above the window's {delta}, got {list(edges)}")
+    values = [np.asarray(s, dtype=np.float64).reshape(-1) for s in scores]
+    window, late, distance = [], [], []
+    for v, t in zip(values, t_stars):
+        region = step_regions(v.size, t, delta)
+        window.append(v[region == REGIONS.index("window")])
+        if t is not None:
+            is_late = region == REGIONS.index("late")
+            late.append(v[is_late])
+            distance.append(np.arange(v.size)[is_late] - int(t))
+    window = np.concatenate(window) if window else np.zeros(0)
+    late = np.concatenate(late) if late else np.zeros(0)
+    distance = np.concatenate(distance) if distance else np.zeros(0, dtype=np.int64)
+    bounds = [delta, *edges, None]
+    out = {}
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        part = late[(distance > lo) & (distance <= hi if hi is not None else True)]
+        out[f"{lo}-{hi if hi is not None else 'end'}"] = {
+            "steps": int(part.size), "mean_score": nan_to_none(float(part.mean()) if part.size else np.nan),
+            "auroc_vs_window": window_auroc(window, part)}
     return out

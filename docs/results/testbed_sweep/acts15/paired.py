@@ -1,7 +1,7 @@
 """Pool E1 score files of the same banks into one per split, in the order given, so that evaluate.py --mode e1 gives
 paired differences (the first row minus each other) under one bootstrap. "study" is the published study's
 cab_when/full; any other name is a lever row's ``e1_<name>/scores_<split>.jsonl`` (its ``<name>/full``).
-usage: python paired.py OUT_DIR s9k study post60s9k"""
+usage: python paired.py OUT_DIR frames2 study s9k post60s9k"""
 import gzip, json, sys
 from pathlib import Path
 L = Path('/work/exp/full4/levers'); S = Path('/work/main/docs/results/testbed/e1')

@@ -36,6 +36,10 @@ def test_late_steps_are_ranked_by_their_distance_to_t_star():
     assert [out[k]["steps"] for k in out] == [60, 120, length - t_star - 201]
     assert [out[k]["auroc_vs_window"] for k in out] == [0.0, 1.0, 1.0]   # the no-event stream is in no bin
     assert out["20-80"]["mean_score"] == pytest.approx(2.0)
+    second = np.zeros(length)                                   # a second event episode: its window at 3.0
+    second[t_star - 20:t_star + 21] = 3.0
+    both = late_by_distance([scores, second], [t_star, t_star], edges=(80, 200))
+    assert both["20-80"]["steps"] == 120 and both["20-80"]["auroc_vs_window"] == 0.75   # both windows ranked
     assert late_by_distance([np.ones(60)], [50], edges=(80,))["80-end"]["auroc_vs_window"] is None
     with pytest.raises(ValueError, match="increasing distances above the window's 20"):
         late_by_distance([scores], [t_star], edges=(10, 80))

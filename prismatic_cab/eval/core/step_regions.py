@@ -55,6 +55,12 @@ def region_summary(scores: Sequence[np.ndarray], t_stars: Sequence[int | None], 
     return out
 
 
+def _window_steps(values: Sequence[np.ndarray], t_stars: Sequence[int | None], delta: int) -> np.ndarray:
+    """Every in-window step's score of every episode, concatenated (the positives each split ranks)."""
+    parts = [v[step_regions(v.size, t, delta) == REGIONS.index("window")] for v, t in zip(values, t_stars)]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
 def window_auroc(window: np.ndarray, negatives: np.ndarray) -> float | None:
     """AUROC of window steps against ``negatives`` (ties one half); None without both kinds of step."""
     if window.size == 0 or negatives.size == 0:
@@ -71,8 +77,7 @@ def no_event_by_source(scores: Sequence[np.ndarray], t_stars: Sequence[int | Non
     if not len(scores) == len(t_stars) == len(sources):
         raise ValueError(f"{len(scores)} score streams, {len(t_stars)} t* values and {len(sources)} sources")
     values = [np.asarray(s, dtype=np.float64).reshape(-1) for s in scores]
-    window = [v[step_regions(v.size, t, delta) == REGIONS.index("window")] for v, t in zip(values, t_stars)]
-    window = np.concatenate(window) if window else np.zeros(0)
+    window = _window_steps(values, t_stars, delta)
     out = {}
     for source in sorted({src for src, t in zip(sources, t_stars) if t is None}):
         part = [v for v, t, src in zip(values, t_stars, sources) if t is None and src == source]
@@ -91,15 +96,13 @@ def late_by_distance(scores: Sequence[np.ndarray], t_stars: Sequence[int | None]
     if list(edges) != sorted(set(edges)) or (edges and edges[0] <= delta):
         raise ValueError(f"edges: expected increasing distances above the window's {delta}, got {list(edges)}")
     values = [np.asarray(s, dtype=np.float64).reshape(-1) for s in scores]
-    window, late, distance = [], [], []
+    window = _window_steps(values, t_stars, delta)
+    late, distance = [], []
     for v, t in zip(values, t_stars):
-        region = step_regions(v.size, t, delta)
-        window.append(v[region == REGIONS.index("window")])
         if t is not None:
-            is_late = region == REGIONS.index("late")
+            is_late = step_regions(v.size, t, delta) == REGIONS.index("late")
             late.append(v[is_late])
             distance.append(np.arange(v.size)[is_late] - int(t))
-    window = np.concatenate(window) if window else np.zeros(0)
     late = np.concatenate(late) if late else np.zeros(0)
     distance = np.concatenate(distance) if distance else np.zeros(0, dtype=np.int64)
     bounds = [delta, *edges, None]

@@ -53,6 +53,7 @@ def test_dotted_overrides_and_defaults():
 
 @pytest.mark.parametrize("args, field", [
     (["--model.num_frames", "0"], "model.num_frames"),
+    (["--model.frame_spacing", "0"], "model.frame_spacing"),
     (["--model.completion.K", "1"], "model.completion.K"),
     (["--model.backbone.attn_implementation", "flash_attention_2"], "model.backbone.attn_implementation"),
     (["--model.backbone.patch_size", "30"], "model.backbone.patch_size"),

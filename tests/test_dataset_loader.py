@@ -14,6 +14,7 @@ from prismatic_cab.completion import BPTVocab
 from prismatic_cab.conf.data import BuildShardsConfig, CropConfig
 from prismatic_cab.data.collate import Collator
 from prismatic_cab.data.dataset import CropDataset, ShardError
+from prismatic_cab.data.frame_history import history_lines, history_span
 from prismatic_cab.data.loader import ShardLoader
 from prismatic_cab.data.sampler import GlobalBatchSchedule, accumulation_steps
 from prismatic_cab.data.shards.builder import build_shards
@@ -469,3 +470,31 @@ def test_action_targets_are_the_examples_own_targets_without_decoding_frames(sha
         rows = np.arange(t, min(t + 6, meta["stop"])) - meta["start"]
         assert np.array_equal(button_ids[valid], table[rows, 0]) and np.array_equal(mouse_ids[valid], table[rows, 1])
     assert not ds.action_targets(len(ds) - 1)[2].all()       # the last example runs past its segment
+
+
+def test_history_lines_space_the_stack_and_repeat_the_first_line_before_the_start():
+    assert history_lines(25, 2, 20) == [5, 25] and history_lines(25, 3, 10) == [5, 15, 25]
+    assert history_lines(12, 3, 10) == [0, 2, 12] and history_lines(12, 3, 10, first=4) == [4, 4, 12]
+    assert history_lines(7, 4, 1) == [4, 5, 6, 7] and history_span(2, 20) == 21 and history_span(4, 1) == 4
+
+
+def test_spaced_frames_are_every_sth_line_of_the_contiguous_stack_and_short_context_is_refused(shards, tmp_path):
+    # a build whose segments store 7 context lines: a 3-frame stack 3 steps apart reaches back 7 lines
+    root = tmp_path / "rec"
+    for i in range(2):
+        write_synthetic_recording(root, SyntheticSpec(f"s{i}", num_lines=50, seed=i, increments={LOG: [30 + i]}))
+    out = tmp_path / "shards"
+    build_shards(BuildShardsConfig(input=str(root), output=str(out), tasks=["mine:oak_log"], dev_fraction=0,
+                                   test_fraction=0, crop=CropConfig(pre_event=10, post_buffer=2, context_frames=7)),
+                 progress=False)
+    spaced = dataset(out, num_frames=3, frame_spacing=3, drop_null_actions=False)
+    contiguous = dataset(out, num_frames=7, drop_null_actions=False)
+    assert spaced.examples.tolist() == contiguous.examples.tolist()
+    for k in range(0, len(spaced), 5):
+        a, b = spaced[k]["frames"], contiguous[k]["frames"]
+        assert np.array_equal(a, b[[0, 3, 6]])
+    assert not np.array_equal(a[0], a[2]), "the stacked frames must differ, or equality proves nothing"
+    # the fixture's segments store 4 context lines (the default): a stack reaching back 6 is refused by name
+    with pytest.raises(ValueError, match=r"manifest.json: build.crop.context_frames is 4.*frame_spacing=5.*"
+                                         r"--crop.context_frames 6"):
+        dataset(shards, num_frames=2, frame_spacing=5)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from conftest import tiny_config
 from eval_fixtures import make_export
@@ -155,3 +156,23 @@ def test_e2_refuses_a_rule_calibrated_for_another_method_or_k(tmp_path):
             run_e2([str(export)], tmp_path / "out", calibration=str(cal), **kw)
         assert str(cal) in str(err.value) and "\n" not in str(err.value)
     assert not (tmp_path / "out" / EPISODES_FILE).exists() or not (tmp_path / "out" / EPISODES_FILE).read_text()
+
+
+def test_a_rollout_stacks_the_frames_its_model_was_trained_on(tmp_path, monkeypatch):
+    """Two frames three steps apart (``model.frame_spacing``): every query sees steps t - 3 and t of its own episode
+    (step 0 repeated before the start), so the rollout must keep more than F frames of history."""
+    from prismatic_cab.eval.closed_loop import rollout as rollout_module
+
+    policy = EvalPolicy.load(make_export(tmp_path / "spaced", tiny_config("how-on", num_frames=2, frame_spacing=3)))
+    seen, stacks = [], []
+    prep, stack = rollout_module._Running._prep, policy.stack_frames
+    monkeypatch.setattr(rollout_module._Running, "_prep",
+                        lambda self, frame: seen.append(prep(self, frame)) or seen[-1])
+    monkeypatch.setattr(policy, "stack_frames", lambda history: stacks.append(stack(history)) or stacks[-1])
+    run_episodes(policy, [EpisodeSpec("single", SINGLE, 6)], lambda spec: SpyEnv(spec.tasks, 13), stride=4,
+                 greedy=True, switching="off")
+    assert len(stacks) == 4 and len(seen) >= 13  # queries at steps 0, 4, 8, 12
+    for t, got in zip((0, 4, 8, 12), stacks):
+        want = [seen[max(0, t - 3)], seen[t]]
+        assert all(np.array_equal(g, w) for g, w in zip(got, want)), f"the stack at step {t}"
+    assert not np.array_equal(seen[9], seen[12]), "the frames must differ, or equality proves nothing"

@@ -34,8 +34,12 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 @pytest.fixture(scope="module")
 def exports(tmp_path_factory):
     root = tmp_path_factory.mktemp("exports")
-    return {name: EvalPolicy.load(make_export(root / name, tiny_config(name), seed=i))
-            for i, name in enumerate(("how-on", "how-off", "binary"))}
+    policies = {name: EvalPolicy.load(make_export(root / name, tiny_config(name), seed=i))
+                for i, name in enumerate(("how-on", "how-off", "binary"))}
+    # two frames three steps apart (``model.frame_spacing``): E1 and E2 must stack the same lines
+    policies["spaced"] = EvalPolicy.load(make_export(root / "spaced", tiny_config("how-on", num_frames=2,
+                                                                                   frame_spacing=3), seed=3))
+    return policies
 
 
 def _episode(policy: EvalPolicy, name: str, task: str, length: int, seed: int) -> EpisodeData:
@@ -77,7 +81,7 @@ def test_greedy_predict_feeds_the_argmax_of_its_posterior(exports):
 
 
 # --------------------------------------------------------------------------------------------- 2
-@pytest.mark.parametrize("name", ["how-on", "how-off", "binary"])
+@pytest.mark.parametrize("name", ["how-on", "how-off", "binary", "spaced"])
 def test_e1_teacher_forcing_of_a_predict_chunk_reproduces_its_readouts(exports, name):
     policy = exports[name]
     stride, length = 4, 10  # queries at 0, 4, 8 (the last chunk is cut at the episode end)
@@ -98,6 +102,15 @@ def test_e1_teacher_forcing_of_a_predict_chunk_reproduces_its_readouts(exports, 
     else:
         expected = pred.completion_score.double().numpy().reshape(-1)[:length]
         np.testing.assert_allclose(out.scores(policy), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_a_spaced_stack_shows_the_frames_spacing_steps_apart_padded_with_step_zero(exports):
+    policy = exports["spaced"]
+    frames = np.arange(10)[:, None, None, None] * np.ones((1, 2, 2, 3), dtype=np.uint8)
+    assert [int(f[0, 0, 0]) for f in policy.stack_frames(list(frames[:9]))] == [5, 8]
+    assert [int(f[0, 0, 0]) for f in policy.stack_frames(list(frames[:2]))] == [0, 1]
+    assert [int(f[0, 0, 0]) for f in policy.stack_frames(list(frames[5:9]))] == [5, 8]  # a rollout's kept frames
+    assert policy.history_span == 4
 
 
 # --------------------------------------------------------------------------------------------- 3

@@ -39,6 +39,9 @@ class ModelConfig:
     actions: ActionTokenConfig = field(default_factory=ActionTokenConfig)
 
     num_frames: int = 4                  # F most recent RGB frames in the prefix
+    frame_spacing: int = 1               # S steps between stacked frames (1 = contiguous, the paper's; issue 18's
+    #                                      history lever: ``data.frame_history``); shards need crop.context_frames
+    #                                      >= (F - 1) * S + 1
     chunk_len: int = 6                   # C action steps per training example
     inference_chunk_len: int = 4         # steps decoded per policy call at evaluation
     max_text_len: int = 48               # instruction tokens kept (incl. BOS and the newline)
@@ -53,7 +56,7 @@ class ModelConfig:
     #                                      the dev pass also logs the one-hot loss, dev_loss_mouse_onehot)
 
     def __post_init__(self) -> None:
-        for name in ("num_frames", "chunk_len", "inference_chunk_len", "max_text_len"):
+        for name in ("num_frames", "frame_spacing", "chunk_len", "inference_chunk_len", "max_text_len"):
             value = getattr(self, name)
             require(isinstance(value, int) and value >= 1, f"model.{name}", "an integer >= 1", value)
         require(isinstance(self.freeze_vision, bool), "model.freeze_vision", "true or false", self.freeze_vision)

@@ -1,6 +1,7 @@
 """Map-style dataset over (segment, decision step) examples stored in ``build_shards`` output.
 
-An example is the F frames ending at t (earlier frames padded with the segment's first frame),
+An example is the F frames ending at t, ``frame_spacing`` steps apart (``data.frame_history``: the rule evaluation
+uses too; earlier frames padded with the segment's first frame),
 one instruction paraphrase (chosen from (seed, segment, t)), and the C-step chunk targets
 t..t+C-1: button/mouse ids, BPT labels, the signed distance d = t - t* for the baselines, and a
 step mask for steps past the segment. With ``t_star_jitter`` a > 0 (the paper's timestamp-jitter
@@ -44,6 +45,7 @@ import torch
 
 from prismatic_cab.completion.bpt import BPTVocab
 from prismatic_cab.completion.targets import NO_EVENT
+from prismatic_cab.data.frame_history import history_lines, history_span
 from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.data.shards.format import decode_jpeg, load_npy
 from prismatic_cab.data.shards.storage import ShardFolder
@@ -73,7 +75,7 @@ class CropDataset(torch.utils.data.Dataset):
                  drop_null_actions: bool = True, t_star_jitter: int = 0, window_repeat: int = 1,
                  rare_button_repeat: int = 1, rare_button_share: float = 0.05, change_repeat: int = 1,
                  history_dropout: float = 0.0, post_event_actions: bool = True, no_event_actions: bool = True,
-                 task_balance: bool = False) -> None:
+                 task_balance: bool = False, frame_spacing: int = 1) -> None:
         if not isinstance(t_star_jitter, int) or t_star_jitter < 0:
             raise ValueError(f"data.t_star_jitter: expected an integer >= 0, got {t_star_jitter!r}")
         if not isinstance(window_repeat, int) or window_repeat < 1:
@@ -94,7 +96,14 @@ class CropDataset(torch.utils.data.Dataset):
             raise ValueError(f"{self.folder.path('manifest.json')}: frames are {manifest['build']['frame_size']}px, "
                              f"the model expects {frame_size}px")
         self.preprocessing = FramePreprocessing.from_manifest(manifest, str(self.folder.path("manifest.json")))
+        span, stored = history_span(num_frames, frame_spacing), manifest["build"]["crop"]["context_frames"]
+        if stored < span:
+            raise ValueError(f"{self.folder.path('manifest.json')}: build.crop.context_frames is {stored}, but "
+                             f"model.num_frames={num_frames} at model.frame_spacing={frame_spacing} reaches back "
+                             f"{span} lines; rebuild the shards with --crop.context_frames {span} (else steps near a "
+                             "segment's start would see other frames than evaluation shows them)")
         self.tokenizer, self.num_frames, self.chunk_len = tokenizer, num_frames, chunk_len
+        self.frame_spacing = frame_spacing
         self.vocab, self.max_text_len, self.seed = BPTVocab(bpt_window), max_text_len, seed
         self.segments: list[dict] = []
         for shard in manifest["shards"]:
@@ -259,7 +268,7 @@ class CropDataset(torch.utils.data.Dataset):
         meta = seg["meta"]
         try:
             offsets = meta["frame_offsets"]
-            lines = [max(meta["start"], t - k) for k in range(self.num_frames - 1, -1, -1)]
+            lines = history_lines(t, self.num_frames, self.frame_spacing, first=meta["start"])
             if self.history_dropout and self.drops_history(index):
                 lines = [t] * self.num_frames
             frames = np.stack([decode_jpeg(self._read(seg, "frames.jpgs", offsets[i - meta["start"]],

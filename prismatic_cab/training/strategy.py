@@ -121,7 +121,8 @@ class TrainingStrategy(abc.ABC):
                               rare_button_share=cfg.data.rare_button_share, change_repeat=cfg.data.change_repeat,
                               history_dropout=cfg.data.history_dropout,
                               post_event_actions=cfg.data.post_event_actions,
-                              no_event_actions=cfg.data.no_event_actions, task_balance=cfg.data.task_balance)
+                              no_event_actions=cfg.data.no_event_actions, task_balance=cfg.data.task_balance,
+                              frame_spacing=cfg.model.frame_spacing)
         self.loader = ShardLoader(dataset, Collator(tokenizer.pad_id), cfg.global_batch_size, cfg.per_device_batch_size,
                                   cfg.seed, ctx.rank, ctx.world_size, cfg.data.num_workers, cfg.data.prefetch_factor)
         self.dev = self.build_dev_pass(tokenizer)
@@ -168,7 +169,7 @@ class TrainingStrategy(abc.ABC):
                               dataset_bpt_window(cfg), cfg.model.max_text_len, cfg.model.backbone.image_size,
                               seed=cfg.seed, drop_null_actions=cfg.data.drop_null_actions, t_star_jitter=0,
                               post_event_actions=cfg.data.post_event_actions,
-                              no_event_actions=cfg.data.no_event_actions)
+                              no_event_actions=cfg.data.no_event_actions, frame_spacing=cfg.model.frame_spacing)
         return DevPass(cfg, self.ctx, dataset, Collator(tokenizer.pad_id), cfg.model.completion.head_id == "bpt")
 
     def release_run_dir(self) -> None:

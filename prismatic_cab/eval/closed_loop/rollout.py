@@ -117,7 +117,7 @@ class _Running:
 
     def observe(self, frame: Frame) -> None:
         self.history.append(self._prep(frame))
-        if len(self.history) > self.policy.num_frames:
+        if len(self.history) > self.policy.history_span:
             self.history.pop(0)
 
 

@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from prismatic_cab.completion.sampling import inverse_cdf
 from prismatic_cab.completion.targets import NO_EVENT
+from prismatic_cab.data.frame_history import history_lines
 from prismatic_cab.eval.detection.bank import Bank, BankEpisode, EpisodeData, read_episode
 from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.models.batch import PolicyBatch
@@ -76,7 +77,7 @@ def _query_batch(policy: EvalPolicy, data: list[EpisodeData], queries: list[_Que
     frames, buttons, mice, valid = [], [], [], []
     for q in queries:
         d = data[q.row]
-        lines = [max(0, q.start - k) for k in range(policy.num_frames - 1, -1, -1)]
+        lines = history_lines(q.start, policy.num_frames, policy.frame_spacing)
         frames.append(d.frames[lines])
         steps = q.start + np.arange(stride)
         ok = steps < d.episode.length

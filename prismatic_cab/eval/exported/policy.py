@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from prismatic_cab.data.frame_history import history_lines, history_span
 from prismatic_cab.data.preprocess import FramePreprocessing
 from prismatic_cab.export.loader import load_exported_policy
 from prismatic_cab.models import get_text_tokenizer
@@ -75,6 +76,15 @@ class EvalPolicy:
         return self.policy.cfg.num_frames
 
     @property
+    def frame_spacing(self) -> int:
+        return self.policy.cfg.frame_spacing
+
+    @property
+    def history_span(self) -> int:
+        """How many of the latest frames a rollout keeps: the stack reaches back this far (``data.frame_history``)."""
+        return history_span(self.num_frames, self.frame_spacing)
+
+    @property
     def device(self) -> torch.device:
         return next(self.policy.parameters()).device
 
@@ -102,6 +112,9 @@ class EvalPolicy:
         return ids.to(self.device), mask.to(self.device)
 
     def stack_frames(self, history: list[np.ndarray]) -> np.ndarray:
-        """The F most recent preprocessed frames, oldest first, padded with the oldest one (as training)."""
-        frames = history[-self.num_frames:]
-        return np.stack([frames[0]] * (self.num_frames - len(frames)) + list(frames))
+        """The F frames ``frame_spacing`` apart ending at the newest preprocessed one, oldest first; before the
+        episode's first frame the first one repeats (as training and E1 scoring: ``data.frame_history``).
+        ``history`` is the episode's frames from step 0, or at least its latest ``history_span``."""
+        if not history:
+            raise ValueError("stack_frames: the history holds no frame")
+        return np.stack([history[i] for i in history_lines(len(history) - 1, self.num_frames, self.frame_spacing)])

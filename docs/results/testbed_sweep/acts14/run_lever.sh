@@ -3,7 +3,7 @@
 # study's cab_when training (the select stage's winning setting) plus the row's flags ("$@"); then its export scored on
 # the study's own E1 banks (dev calibration, test report: the study's always-fire) and its greedy Single-SR over the
 # study's 8 tasks x 12 E2 test seeds (as the study's e2_single). Worktree WT (a fixed commit), study folder ST.
-# DATA (optional): another shard folder of the same recordings (a data lever); default the study's own
+# DATA / DEV (optional): other shard folders of the same recordings (a data lever); default the study's own
 # usage: NAME=sig1 WT=/work/exp/wt_full4 ST=/work/exp/full4/study bash run_lever.sh --model.camera_target_sigma 1.0
 PY=/work/main/.venv/bin/python; export PYTHONPATH=$WT OMP_NUM_THREADS=1; L=$(dirname $ST)/levers; mkdir -p $L
 T="[craft:crafting_table, craft:stick, combat:cow, combat:chicken, mine:oak_log, mine:iron_ore, smelt:iron_ingot, smelt:cooked_beef]"
@@ -14,7 +14,7 @@ stamp start $NAME at $(git -C $WT rev-parse --short HEAD), flags: "$@"
 [ -f $L/train_$NAME/.done ] || { $PY -m torch.distributed.run --standalone --nproc_per_node=2 $WT/vla_scripts/train.py \
     --config_path $WT/configs/testbed/cab_when.yaml --data_root ${DATA:-$ST/data/shards} --run_dir $L/train_$NAME \
     --max_steps 6000 --global_batch_size 16 --per_device_batch_size 8 --save_interval 1000 --log_interval 200 \
-    --data.num_workers 0 --dev_shards $ST/data/dev_shards --dev_interval 1200 --dev_examples 512 --optimizer.lr 0.003 \
+    --data.num_workers 0 --dev_shards ${DEV:-$ST/data/dev_shards} --dev_interval 1200 --dev_examples 512 --optimizer.lr 0.003 \
     --model.freeze_vision false --data.post_event_actions false --model.num_frames 1 --data.task_balance true \
     --model.backbone.type paligemma-tiny-wide $(resume_or_overwrite) "$@" > $L/train_$NAME.log 2>&1 \
     && touch $L/train_$NAME/.done; } || exit 1

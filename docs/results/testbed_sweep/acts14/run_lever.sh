@@ -4,6 +4,7 @@
 # the study's own E1 banks (dev calibration, test report: the study's always-fire) and its greedy Single-SR over the
 # study's 8 tasks x 12 E2 test seeds (as the study's e2_single). Worktree WT (a fixed commit), study folder ST.
 # DATA / DEV (optional): other shard folders of the same recordings (a data lever); default the study's own
+# SR=0 (optional): stop after E1 (a second call with SR=1 skips what is done and runs the Single-SR)
 # usage: NAME=sig1 WT=/work/exp/wt_full4 ST=/work/exp/full4/study bash run_lever.sh --model.camera_target_sigma 1.0
 PY=/work/main/.venv/bin/python; export PYTHONPATH=$WT OMP_NUM_THREADS=1; L=$(dirname $ST)/levers; mkdir -p $L
 T="[craft:crafting_table, craft:stick, combat:cow, combat:chicken, mine:oak_log, mine:iron_ore, smelt:iron_ingot, smelt:cooked_beef]"
@@ -25,6 +26,7 @@ stamp trained $NAME
     --test_bank $ST/banks/test --exports "[$L/exports/$NAME]" --names "[$NAME]" --bootstrap 2000 --seed 0 \
     --out $L/e1_$NAME --num_threads 2 > $L/e1_$NAME.log 2>&1 || exit 1
 stamp e1 $NAME
+[ "${SR:-1}" = 0 ] && exit 0
 [ -f $L/sr_$NAME/results.json ] || $PY $WT/vla_scripts/evaluate.py --mode e2 --exports "[$L/exports/$NAME]" \
     --names "[$NAME]" --switching "[fs]" --tasks "$T" --episodes_per_task 12 --greedy_actions true \
     --videos_per_task 0 --bootstrap 2000 --horizon 0 --out $L/sr_$NAME --num_threads 2 > $L/sr_$NAME.log 2>&1 || exit 1

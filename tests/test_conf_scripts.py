@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from prismatic_cab.conf.bench import REPO_ROOT, BenchTrainConfig, GpuCheckConfig, SweepConfig
+from prismatic_cab.conf.bench import REPO_ROOT, BenchCompileConfig, BenchTrainConfig, GpuCheckConfig, SweepConfig
 from prismatic_cab.conf.experiment import parse_cli
 from prismatic_cab.conf.scripts import (
     BuildBankConfig,
@@ -71,6 +71,31 @@ def test_plot_and_sweep_and_bench_refusals_name_the_field():
                     models=["huge"])
     with pytest.raises(ValueError, match="size: expected one of"):
         BenchTrainConfig(size="huge")
+    for modes in (["blocks", "eager"], ["eager", "eager"], ["eager", "fused"], []):  # eager first: the ratios' base
+        with pytest.raises(ValueError, match="modes: expected distinct modes"):
+            BenchCompileConfig(modes=modes)
+
+
+def test_bench_compile_modes_compile_what_they_name():
+    """``blocks`` = the FSDP units (vision tower, each decoder layer) and nothing else, ``policy`` = the root; in
+    place, so the parameter names (checkpoints, exports) do not change. Nothing is compiled until a call."""
+    import importlib.util
+
+    from prismatic_cab.conf.training import TrainConfig
+    from prismatic_cab.models import get_policy
+
+    spec = importlib.util.spec_from_file_location("bench_compile", REPO_ROOT / "vla_scripts" / "bench_compile.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    model = parse_cli(TrainConfig, ["--config_path", str(REPO_ROOT / "configs" / "cab_tiny.yaml")]).model
+    for mode in ("eager", "blocks", "policy"):
+        policy = get_policy(model)
+        names = list(policy.state_dict())
+        bench.compile_in_place(policy, mode)
+        assert list(policy.state_dict()) == names
+        compiled = [m for m in policy.modules() if m._compiled_call_impl is not None]
+        expected = {"eager": [], "blocks": [policy.vision_tower, *policy.decoder.layers], "policy": [policy]}[mode]
+        assert len(compiled) == len(expected) and all(any(m is e for e in expected) for m in compiled), mode
 
 
 def test_default_paths_are_the_repositorys_configs():

@@ -98,6 +98,34 @@ class BenchTrainConfig:
                 raise ValueError(f"{name}: expected an integer >= 1, got {getattr(self, name)}")
 
 
+# --- vla_scripts/bench_compile.py ---------------------------------------------------------------------------------
+#: how the policy is compiled: not at all, each FSDP unit (vision tower, every decoder layer) before sharding, or the
+#: whole policy's forward (embeddings, heads and loss inputs too)
+COMPILE_MODES = ("eager", "blocks", "policy")
+
+
+@dataclass
+class BenchCompileConfig:
+    model_config: str = str(REPO_ROOT / "configs" / "testbed" / "cab_when.yaml")  # experiment config (YAML)
+    # train.py overrides of the model: the study's lever rows (wide backbone, 2 frames, vision tower trained)
+    overrides: list[str] = field(default_factory=lambda: ["--model.backbone.type", "paligemma-tiny-wide",
+                                                          "--model.num_frames", "2", "--model.freeze_vision", "false"])
+    modes: list[str] = field(default_factory=lambda: list(COMPILE_MODES))  # measured, eager first (the baseline)
+    batch_size: int = 8                  # examples per step (one rank: the study's per-device batch)
+    steps: int = 20                      # timed steps per run
+    warmup: int = 3                      # untimed steps after the first (compiling) one
+    runs: int = 2                        # interleaved runs of every mode, each in a fresh process; medians reported
+    threads: int = 1                     # intra-op threads (the study runs one rank per core with one thread)
+
+    def __post_init__(self) -> None:
+        require(len(self.modes) >= 1 and self.modes[0] == "eager" and set(self.modes) <= set(COMPILE_MODES)
+                and len(set(self.modes)) == len(self.modes), "modes",
+                f"distinct modes of {list(COMPILE_MODES)}, eager first (the baseline of the ratios)", self.modes)
+        for name in ("batch_size", "steps", "runs", "threads"):
+            require(getattr(self, name) >= 1, name, "an integer >= 1", getattr(self, name))
+        require(self.warmup >= 0, "warmup", "an integer >= 0", self.warmup)
+
+
 # --- vla_scripts/gpu_check.py -------------------------------------------------------------------------------------
 @dataclass
 class GpuCheckConfig:

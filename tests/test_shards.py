@@ -184,3 +184,8 @@ def test_pipeline_finds_exactly_the_testbed_ground_truth(tmp_path):
     assert all(ep["success"] for ep in truth["episodes"])
     on_disk = json.loads((tmp_path / "rec" / "ground_truth.json").read_text())
     assert len(on_disk["episodes"]) == 6 and on_disk["events"] == truth["events"]
+    # each recording's sidecar names the task it was recorded for, as the builder's "recorded" negatives read it
+    from prismatic_cab.data.shards.scan import recorded_task
+
+    assert [recorded_task(tmp_path / "rec", ep["recording"]) for ep in truth["episodes"]] == \
+        [task for task in ("mine:oak_log", "craft:crafting_table", "smelt:glass") for _ in range(2)]

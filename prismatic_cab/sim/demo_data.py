@@ -6,6 +6,10 @@ hesitations, so training data is not only perfect demonstrations (issue 11). See
 ``full_horizon`` (issue 18's flag; default off: an episode ends once the expert is done) records every episode
 for the full 600 steps, the expert idling after success, as the evaluation banks' expert episodes do, so
 training sees the long post-event stretch and the failures a bank holds.
+
+Every recording gets the ``<recording>.episode.json`` sidecar a bank's or DAgger's rollout gets (its task, seed,
+t*), so an eventless expert episode can be a "no event" segment of its own instruction
+(``build_shards.py --crop.negative_tasks recorded``) as a failing policy rollout can.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from prismatic_cab.data.shards.scan import EPISODE_SIDECAR
 from prismatic_cab.sim.env import make_env
 from prismatic_cab.sim.experts import make_expert
 from prismatic_cab.sim.experts.base import VIEWS
@@ -100,6 +105,10 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))
     else:
         results = [_job(j) for j in tqdm(jobs, desc="record", disable=not progress)]
+    for job, r in zip(jobs, results):
+        atomic_write_json(Path(out) / f"{r['recording']}{EPISODE_SIDECAR}",
+                          {"recording": r["recording"], "task": r["task"], "seed": job[2], "noise": float(noise),
+                           "success": r["success"], "t_star": r["t_star"], "steps": r["steps"]})
     truth = {"events": [e for r in results for e in r["events"]],
              "episodes": [{"recording": r["recording"], "task": r["task"], "success": r["success"],
                            "t_star": r["t_star"], "steps": r["steps"]} for r in results],

@@ -107,4 +107,4 @@ def main(argv: Sequence[str]) -> dict:
 
 
 if __name__ == "__main__":
-    run_cli(main, sys.argv[1:])
+    run_cli(main, sys.argv[1:], finalize=False)  # its measuring processes start process groups: see util.cli

@@ -188,15 +188,21 @@ def test_every_training_and_shard_command_of_a_preset_parses(tmp_path, preset):
     from prismatic_cab.conf.data import BuildShardsConfig
     from prismatic_cab.conf.training import TrainConfig
 
+    from prismatic_cab.data.frame_history import history_span
+
     p = get_preset(preset)
-    backbones = set()
+    shards = parse_cli(BuildShardsConfig, ["--input", "rec", "--output", "out", *p.shards_extra])
+    backbones, histories = set(), set()
     for name, overrides in p.sweep:
         cmd = stages._train_cmd(p, stages.SWEEP_METHOD, tmp_path / name, tmp_path / "shards", overrides)
         cfg = parse_cli(TrainConfig, cmd[cmd.index("--config_path"):])
         backbones.add(cfg.model.backbone.backbone_id)
+        histories.add((cfg.model.num_frames, cfg.model.frame_spacing))
+        # every setting's frame history fits the shards' stored context (the loader refuses shorter shards)
+        assert history_span(cfg.model.num_frames, cfg.model.frame_spacing) <= shards.crop.context_frames, name
         if preset == "full":
-            assert cfg.model.num_frames == 1 and cfg.data.task_balance and not cfg.data.post_event_actions
-    shards = parse_cli(BuildShardsConfig, ["--input", "rec", "--output", "out", *p.shards_extra])
+            assert cfg.data.task_balance and not cfg.data.post_event_actions
     if preset == "full":
-        assert backbones == {"paligemma-tiny", "paligemma-tiny-wide"}   # the select stage decides the backbone
+        assert backbones == {"paligemma-tiny-wide"}
+        assert histories == {(1, 1), (2, 20)}   # the select stage decides one frame against the spaced pair
         assert shards.frame_layout == "fovea"

@@ -22,8 +22,9 @@ global batch 16 per training (2 ranks x 8, data loaded in each rank's own proces
 the full run measured 60-75 samples/s this way against 57 for the learn preset's loader worker per rank, a different
 config, so no gain is claimed; 6000 and not the published study's 3000 because its dev curves still rose at 3000 and
 8 tasks at 3000 steps gave each task half the steps of the 4-task rows that reached test step AUROC 0.84) with 5 dev
-passes of 512 held-out examples; a 2-setting select sweep of CaB-When (2 stacked frames / one frame; the winner's run
-is the study's cab_when, its overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per
+passes of 512 held-out examples; a 2-setting select sweep of CaB-When on the wide backbone (one frame / a pair of
+frames 20 steps apart, ``FULL_SWEEP``; the shards hold 21 context lines for it; the winner's run is the study's
+cab_when, its overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per
 split) drawn from 6 noised experts (noise 0 .. 0.5) and the six exports; E2 on 4 composites whose subtasks are all
 trained x 2 episodes at the full 1800 horizon (learned and scripted control); learned-control Single-SR over the 8
 trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10 points), learned-control actions decoded greedily
@@ -151,16 +152,22 @@ class StudyPreset:
         return asdict(self)
 
 
-#: the select stage's settings of the sweep method (CaB-When): the tiny backbone and ``paligemma-tiny-wide`` (twice
-#: its width). On the twelfth session's 4-task acting rows the wide model lifted greedy Single-SR 19/64 -> 30/64 at
-#: equal steps with 2.8x the FLOPs per token (docs/results/testbed_sweep.md); the select stage decides the study's
-#: backbone by dev step AP. The published 6000-step study swept 2 stacked frames against 1 (2 won on dev step AP,
-#: 0.167 vs 0.131, at 0.75x the samples/s); every acting row since trains one frame, and 2 frames of the wide model
-#: would not fit the 4-hour budget, so one frame is now fixed (``ACTING_TRAINING``).
+#: the select stage's settings of the sweep method (CaB-When), both on ``paligemma-tiny-wide`` (twice the tiny
+#: width; on the twelfth session's 4-task acting rows it lifted greedy Single-SR 19/64 -> 30/64 at equal steps, and
+#: the thirteenth session's select stage chose it over tiny, which tied on dev AP and lost acting): one frame
+#: (``ACTING_TRAINING``) against a pair of frames 20 steps apart (``--model.frame_spacing 20``). On the seventeenth
+#: session's rebuilt data the spaced pair lifted test step AUROC 0.748 -> 0.835 over a contiguous pair (paired +0.087
+#: [+0.056, +0.116]) at the same samples/s, and its greedy Single-SR (29.2%) is not below the one-frame study's
+#: (27.1%); the select stage decides between one frame and the spaced pair by dev step AP
+#: (docs/results/testbed_sweep.md). The setting's overrides come after ``train_extra``, so they win.
 FULL_SWEEP = (
-    ("tiny", ()),
     ("wide", ("--model.backbone.type", "paligemma-tiny-wide")),
+    ("wide_fs20", ("--model.backbone.type", "paligemma-tiny-wide", "--model.num_frames", "2",
+                   "--model.frame_spacing", "20")),
 )
+#: 21 stored lines before each crop's first decision step: the history of a pair 20 steps apart (``(F - 1) S + 1``,
+#: ``data/frame_history.py``); the decision steps, and so the examples of a one-frame training, are unchanged
+SPACED_PAIR_CONTEXT = ("--crop.context_frames", "21")
 #: the study's 8 tasks, 2 per group
 FULL_TASKS = ("craft:crafting_table", "craft:stick", "combat:cow", "combat:chicken", "mine:oak_log", "mine:iron_ore",
               "smelt:iron_ingot", "smelt:cooked_beef")
@@ -231,7 +238,7 @@ PRESETS: dict[str, StudyPreset] = {
         e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=8,
         dev_passes=5, dev_examples=512, train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED, *ACTING_TRAINING),
         frame_size=224, pipeline="study", record_extra=LEARNING_RECORDINGS + OBSERVABLE_RECORDINGS,
-        shards_extra=FOVEA_SHARDS, e2_greedy_actions=True),
+        shards_extra=(*FOVEA_SHARDS, *SPACED_PAIR_CONTEXT), e2_greedy_actions=True),
 }
 
 

@@ -187,7 +187,6 @@ def test_every_training_and_shard_command_of_a_preset_parses(tmp_path, preset):
     from prismatic_cab.conf import parse_cli
     from prismatic_cab.conf.data import BuildShardsConfig
     from prismatic_cab.conf.training import TrainConfig
-
     from prismatic_cab.data.frame_history import history_span
 
     p = get_preset(preset)

@@ -6,7 +6,9 @@ Modes (``conf.bench.COMPILE_MODES``): ``eager``; ``blocks`` -- each FSDP unit (t
 layer) compiled in place before ``fully_shard``, torchtitan's per-block recipe; ``policy`` -- the policy's whole
 forward compiled (embeddings, heads and everything between the blocks too). Every (run, mode) is a fresh process, so
 each compiled mode pays its compilation in its first step and no process reuses another's caches; runs interleave
-the modes (eager, blocks, policy, eager, ...) so that machine noise hits all alike. One step is what the trainer does
+the modes (eager, blocks, policy, eager, ...) so that machine noise hits all alike. Each process compiles into its own
+empty inductor cache (``TORCHINDUCTOR_CACHE_DIR``, a temporary folder): a warm on-disk cache from an earlier run would
+hide the compilation a first training pays. One step is what the trainer does
 on one rank: forward, loss, backward, the stack's optimizer step (FSDP2 on a one-rank mesh).
 
 Printed: per mode the first step's seconds (compilation included), the median step time of the timed steps, its
@@ -18,8 +20,10 @@ assertions: the trainer does not compile; this says whether it should, for a giv
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -53,6 +57,8 @@ def measure(mode: str, args: dict) -> dict:
     """One fresh process: (first step seconds, timed step seconds, first losses) of ``mode``."""
     args = BenchCompileConfig(**args)
     torch.set_num_threads(args.threads)
+    cache = tempfile.TemporaryDirectory(prefix="inductor-")
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = cache.name   # this process only (a fresh spawn per measurement)
     cfg = parse_cli(TrainConfig, ["--config_path", args.model_config, *args.overrides])
     ctx = init_distributed(cfg.device, cfg.backend)
     try:
@@ -76,6 +82,7 @@ def measure(mode: str, args: dict) -> dict:
             seconds.append(time.perf_counter() - start)
     finally:
         ctx.teardown()
+        cache.cleanup()
     return {"first_step_s": seconds[0], "step_s": statistics.median(seconds[1 + args.warmup:]),
             "losses": losses[:3]}
 

@@ -159,8 +159,8 @@ class StudyPreset:
 #: session's rebuilt data the spaced pair lifted test step AUROC 0.748 -> 0.835 over a contiguous pair (paired +0.087
 #: [+0.056, +0.116]) at the same samples/s, and its greedy Single-SR (29.2%) is not below the one-frame study's
 #: (27.1%); the select stage decides between one frame and the spaced pair by dev step AP
-#: (docs/results/testbed_sweep.md). The spacing is the BPT window's half-width (K = 20): a pair 40 apart ranked at 0.702,
-#: below the contiguous pair. The setting's overrides come after ``train_extra``, so they win.
+#: (docs/results/testbed_sweep.md). The spacing is the BPT window's half-width (K = 20): a pair 40 apart ranked at
+#: 0.702, below the contiguous pair. The setting's overrides come after ``train_extra``, so they win.
 FULL_SWEEP = (
     ("wide", ("--model.backbone.type", "paligemma-tiny-wide")),
     ("wide_fs20", ("--model.backbone.type", "paligemma-tiny-wide", "--model.num_frames", "2",

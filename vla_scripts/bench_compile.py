@@ -57,9 +57,9 @@ def measure(mode: str, args: dict) -> dict:
     """One fresh process: (first step seconds, timed step seconds, first losses) of ``mode``."""
     args = BenchCompileConfig(**args)
     torch.set_num_threads(args.threads)
+    cfg = parse_cli(TrainConfig, ["--config_path", args.model_config, *args.overrides])
     cache = tempfile.TemporaryDirectory(prefix="inductor-")
     os.environ["TORCHINDUCTOR_CACHE_DIR"] = cache.name   # this process only (a fresh spawn per measurement)
-    cfg = parse_cli(TrainConfig, ["--config_path", args.model_config, *args.overrides])
     ctx = init_distributed(cfg.device, cfg.backend)
     try:
         torch.manual_seed(cfg.seed)

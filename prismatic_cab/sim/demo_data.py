@@ -105,13 +105,12 @@ def make_demo_recordings(out: str | Path, tasks: list[str] | None, episodes_per_
             results = list(tqdm(pool.imap(_job, jobs), total=len(jobs), desc="record", disable=not progress))
     else:
         results = [_job(j) for j in tqdm(jobs, desc="record", disable=not progress)]
-    for job, r in zip(jobs, results):
-        atomic_write_json(Path(out) / f"{r['recording']}{EPISODE_SIDECAR}",
-                          {"recording": r["recording"], "task": r["task"], "seed": job[2], "noise": float(noise),
-                           "success": r["success"], "t_star": r["t_star"], "steps": r["steps"]})
-    truth = {"events": [e for r in results for e in r["events"]],
-             "episodes": [{"recording": r["recording"], "task": r["task"], "success": r["success"],
-                           "t_star": r["t_star"], "steps": r["steps"]} for r in results],
+    episodes = [{"recording": r["recording"], "task": r["task"], "success": r["success"], "t_star": r["t_star"],
+                 "steps": r["steps"]} for r in results]
+    for job, episode in zip(jobs, episodes):
+        atomic_write_json(Path(out) / f"{episode['recording']}{EPISODE_SIDECAR}",
+                          {**episode, "seed": job[2], "noise": float(noise)})
+    truth = {"events": [e for r in results for e in r["events"]], "episodes": episodes,
              "source": "testbed", "noise": float(noise), "labels": labels, "view": view}
     atomic_write_json(Path(out) / "ground_truth.json", truth)
     return truth

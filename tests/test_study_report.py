@@ -19,12 +19,17 @@ from prismatic_cab.study.claims import (
     HOLDS,
     OPEN,
     better,
+    claims,
     deciding_lever,
+    e1_cell,
     episodes_to_separate,
     method_key,
+    paired_episodes_to_decide,
+    paired_lever,
+    paired_verdict,
     scripted_overrun,
 )
-from prismatic_cab.study.report import action_decoding, wall_clock
+from prismatic_cab.study.report import action_decoding, claim_differences, wall_clock
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.targets import control_targets, detection_targets, policy_targets
 from prismatic_cab.study.versus_controls import learned_status, versus_controls
@@ -73,6 +78,65 @@ def test_an_inconclusive_comparison_names_the_episodes_that_would_decide_it():
                            ("a vs d", (0.9, [0.85, 0.95]), (0.1, [0.0, 0.2]), HOLDS)])
     assert text == "a vs b: gap 10.0 points, about 4.0x the episodes if it held; a vs c: gap 0, more episodes " \
         "cannot decide it"   # a decided comparison names no lever
+
+
+def test_paired_verdict_rule():
+    above, below = {"diff": 0.1, "ci": [0.02, 0.2]}, {"diff": -0.1, "ci": [-0.2, -0.02]}
+    assert paired_verdict(above, lower_is_better=False) == HOLDS
+    assert paired_verdict(below, lower_is_better=False) == FAILS
+    assert paired_verdict(below, lower_is_better=True) == HOLDS
+    assert paired_verdict(above, lower_is_better=True) == FAILS
+    touching = {"diff": 0.05, "ci": [0.0, 0.1]}   # a CI that reaches 0 is not wholly above it
+    assert paired_verdict(touching, lower_is_better=False) == OPEN
+    assert paired_verdict({"diff": None, "ci": [None, None]}, lower_is_better=False) == OPEN
+    # half-width 0.1 against a difference of 0.05: (0.1 / 0.05)^2 = 4x the episodes
+    assert paired_episodes_to_decide({"diff": 0.05, "ci": [-0.05, 0.15]}) == pytest.approx(4.0)
+    assert paired_episodes_to_decide({"diff": 0.0, "ci": [-0.1, 0.1]}) is None   # no difference: episodes cannot
+    text = paired_lever([("a - b", {"diff": 0.05, "ci": [-0.05, 0.15]}, OPEN), ("a - c", above, HOLDS),
+                         ("a - d", {"diff": 0.0, "ci": [0.0, 0.0]}, OPEN)])
+    assert text == "a - b: paired difference +5.0 [-5.0, +15.0] points, about 4.0x the episodes if it held; " \
+        "a - d: difference 0, more episodes cannot decide it"
+
+
+CLAIM_ROWS = ("binary", "hazard", "progress", "signed_distance", "cab_when/full", "cab/full", "cab/before", "cab/after")
+
+
+def claim_scores(worse_rows: tuple[str, ...]) -> dict[str, list[ScoreRecord]]:
+    """80 episodes per split, half with an event at t* = 30: every row scores the no-event episodes flat (noise)
+    and hits the events with a peak at t*, except 8 events every row misses (flat) and 6 more ``worse_rows`` miss.
+    The better and the worse rows' own F1 CIs overlap; the 6 episodes only one of them misses put their paired
+    difference clear of 0."""
+    out = {}
+    for split in ("dev", "test"):
+        recs = []
+        for i in range(80):
+            ep, task, event = f"{split}{i}", ("craft:stick", "mine:oak_log")[i % 2], i < 40
+            noise = np.random.default_rng(i).random(60) * 0.1
+            hit = noise.copy()
+            hit[29:32] = 3.0
+            for row in CLAIM_ROWS:
+                missed = not event or i < 8 or (row in worse_rows and i < 14)
+                recs.append(ScoreRecord(row, ep, task, 30 if event else None, noise if missed else hit))
+        out[split] = recs
+    return out
+
+
+def test_claims_a_and_b_are_judged_by_the_paired_difference_where_the_rows_cis_overlap(tmp_path):
+    e2 = E2Results([entry("fs", 1.0, 0.0, 0.0), entry("cd", 0.0, 0.5, 0.0)])
+    for worse_rows, verdict in ((("cab/before", "cab/after"), HOLDS), (("cab/full", "cab/before"), FAILS)):
+        folder = tmp_path / verdict.replace(" ", "_")
+        by_split = claim_scores(worse_rows)
+        write_scores(folder / "scores_test.jsonl", by_split["test"])
+        e1 = E1Results.from_json(run_e1(by_split["dev"], by_split["test"], folder, bootstrap=200), "results")
+        full, after = e1_cell(e1, "cab/full", "f1"), e1_cell(e1, "cab/after", "f1")
+        assert full[0] != after[0] and better(full, after, lower_is_better=False) == OPEN   # their own CIs overlap
+        paired = claim_differences(folder, e1)
+        others = ("binary", "hazard", "progress", "signed_distance", "cab/full")
+        assert sorted(paired) == sorted([*(f"cab_when/full - {m}" for m in others),
+                                         "cab/full - cab/before", "cab/full - cab/after"])
+        b = {c["claim"][:3]: c for c in claims(e1, e2, paired)}["(b)"]
+        assert b["verdict"] == verdict, b
+        assert "paired cab/full - cab/after" in b["numbers"] and "cab/full - cab/after" not in b["lever"]
 
 
 def controls_folder(tmp_path):

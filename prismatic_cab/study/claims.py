@@ -1,12 +1,19 @@
 """The study's four claims (issue 11), judged mechanically from the numbers and their 95% CIs.
 
-Why a module of its own: the verdicts must not drift from the tables, so they are computed, never written by hand:
-a claim "holds" when the CIs separate in its favour, "does not hold" when they separate against it, and is
-"inconclusive" when they overlap (or a number is missing, e.g. no composite episode got to its first switch).
+Why a module of its own: the verdicts must not drift from the tables, so they are computed, never written by hand.
+The E1 claims (a) and (b) compare rows scored on the same test episodes, so they are judged from the *paired*
+difference (``versus_controls.paired_against``: both rows resampled episode by episode, frozen dev rules): a claim
+"holds" when the difference's CI lies wholly on its side of 0, "does not hold" when it lies wholly on the other, and
+is "inconclusive" when it contains 0. Two rows' own CIs overlap far more often than their paired difference's
+contains 0 (they share the bank's luck: which episodes hold an event, how early), so the overlap rule left claims
+open that the same episodes decide. The E2 claims (c) and (d) compare different rollouts, bootstrapped each with
+its own replicates (``eval/closed_loop/e2_metrics``), so they keep the two runs' own CIs: separated decides,
+overlap is inconclusive (as is a missing number, e.g. no composite episode got to its first switch).
 Issue 18 asks more of an inconclusive verdict: the numbers that make it so *and the lever that would decide it*.
-For a comparison whose CIs overlap, the lever this module names is the bank size: CI half-widths shrink about as
-1 / sqrt(episodes), so if the measured gap held, ``(h_a + h_b)^2 / gap^2`` times the episodes would separate them; a
-gap of 0 cannot be decided by more episodes (the methods themselves must change).
+The lever this module names is the bank size: CI half-widths shrink about as 1 / sqrt(episodes), so if the measured
+gap held, ``h^2 / gap^2`` times the episodes would move a paired CI of half-width ``h`` off 0, and
+``(h_a + h_b)^2 / gap^2`` would separate two overlapping CIs; a gap of 0 cannot be decided by more episodes (the
+methods themselves must change).
 """
 
 from __future__ import annotations
@@ -64,6 +71,40 @@ def episodes_to_separate(a: tuple, b: tuple) -> float | None:
     return None if gap == 0 else max(1.0, (spread / gap) ** 2)
 
 
+def _paired_measured(diff: dict) -> bool:
+    return diff["diff"] is not None and bool(diff["ci"]) and None not in diff["ci"]
+
+
+def paired_verdict(diff: dict, lower_is_better: bool) -> str:
+    """Is a better than b, from the paired difference a - b (``{"diff", "ci"}``)? A CI wholly on a's side of 0
+    holds, wholly on the other side does not hold, one containing 0 (or unmeasured) is inconclusive."""
+    if not _paired_measured(diff):
+        return OPEN
+    lo, hi = diff["ci"]
+    if lower_is_better:
+        return HOLDS if hi < 0 else FAILS if lo > 0 else OPEN
+    return HOLDS if lo > 0 else FAILS if hi < 0 else OPEN
+
+
+def paired_episodes_to_decide(diff: dict) -> float | None:
+    """How many times the bank's episodes would move the paired CI off 0 if the measured difference held
+    (half-width ~ 1 / sqrt(n)); None where unmeasured or the difference is 0 (more episodes cannot decide it)."""
+    if not _paired_measured(diff) or diff["diff"] == 0:
+        return None
+    lo, hi = diff["ci"]
+    return max(1.0, ((hi - lo) / 2 / abs(diff["diff"])) ** 2)
+
+
+def signed_pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:+.1f}"
+
+
+def with_paired_ci(diff: dict) -> str:
+    """A paired difference in percent points with its CI, e.g. ``+4.0 [+1.2, +7.5]``."""
+    ci = diff["ci"] or [None, None]
+    return f"{signed_pct(diff['diff'])} [{signed_pct(ci[0])}, {signed_pct(ci[1])}]"
+
+
 def all_of(verdicts: list[str]) -> str:
     if verdicts and all(v == HOLDS for v in verdicts):
         return HOLDS
@@ -85,6 +126,23 @@ def deciding_lever(pairs: list[tuple[str, tuple, tuple, str]]) -> str:
     return "; ".join(parts)
 
 
+def paired_lever(pairs: list[tuple[str, dict, str]]) -> str:
+    """For each inconclusive paired comparison ``(name, diff, verdict)``, what would decide it."""
+    parts = []
+    for name, diff, verdict in pairs:
+        if verdict != OPEN:
+            continue
+        factor = paired_episodes_to_decide(diff)
+        if not _paired_measured(diff):
+            parts.append(f"{name}: not measured (no paired difference or CI)")
+        elif factor is None:
+            parts.append(f"{name}: difference 0, more episodes cannot decide it")
+        else:
+            parts.append(f"{name}: paired difference {with_paired_ci(diff)} points, about {factor:.1f}x the "
+                         "episodes if it held")
+    return "; ".join(parts)
+
+
 def e1_cell(e1: E1Results, key: MethodId | str, metric: str) -> tuple:
     row = e1.row(key)
     return row.test.value(metric), row.ci_of(metric)
@@ -100,19 +158,36 @@ def _claim(text: str, pairs: list[tuple[str, tuple, tuple, str]], numbers: str) 
     return {"claim": text, "verdict": all_of(verdicts), "numbers": numbers, "lever": deciding_lever(pairs)}
 
 
-def claims(e1: E1Results, e2: E2Results) -> list[dict]:
-    """Claims (a)-(d) with their verdicts, numbers and (where inconclusive) the lever that would decide them."""
+def _paired_claim(text: str, pairs: list[tuple[str, dict, str]], numbers: str) -> dict:
+    paired = "; ".join(f"paired {name} {with_paired_ci(diff)}" for name, diff, _ in pairs)
+    return {"claim": text, "verdict": all_of([v for *_, v in pairs]), "numbers": f"{numbers}; {paired}",
+            "lever": paired_lever(pairs)}
+
+
+def e1_comparisons(e1: E1Results) -> dict[str, tuple[MethodId, list[MethodId], str]]:
+    """The E1 rows claims (a) and (b) compare, as (row, the rows it is compared with, metric): the paired
+    differences row - other the report computes for them (``versus_controls.paired_against``)."""
     when = method_key(e1, "cab_when")
-    others = [method_key(e1, m) for m in METHODS if m != "cab_when"]
-    r_worst = {k: e1_cell(e1, k, "r_worst") for k in [when, *others]}
-    pairs = [(f"{when} vs {k}", r_worst[when], r_worst[k], better(r_worst[when], r_worst[k], True)) for k in others]
-    out = [_claim("(a) CaB-When has the lowest R_worst of the six", pairs,
-                  "; ".join(f"{k} {with_ci(*v)}" for k, v in r_worst.items()))]
-    full, ablated = method_key(e1, "cab", "full"), [method_key(e1, "cab", r) for r in ("before", "after")]
-    f1 = {k: e1_cell(e1, k, "f1") for k in [full, *ablated]}
-    pairs = [(f"{full} vs {k}", f1[full], f1[k], better(f1[full], f1[k], False)) for k in ablated]
-    out.append(_claim("(b) the full kernel beats before-only and after-only on E1 F1", pairs,
-                      "; ".join(f"{k} {with_ci(*v)}" for k, v in f1.items())))
+    full = method_key(e1, "cab", "full")
+    return {"a": (when, [method_key(e1, m) for m in METHODS if m != "cab_when"], "r_worst"),
+            "b": (full, [method_key(e1, "cab", r) for r in ("before", "after")], "f1")}
+
+
+def claims(e1: E1Results, e2: E2Results, paired: dict[str, dict]) -> list[dict]:
+    """Claims (a)-(d) with their verdicts, numbers and (where inconclusive) the lever that would decide them.
+    ``paired`` maps ``"row - other"`` to its paired differences by metric for every pair of ``e1_comparisons``."""
+    def diff(row, other, metric) -> dict:
+        key = f"{row} - {other}"
+        if key not in paired:
+            raise KeyError(f"report: no paired difference {key!r} for the claims (have: {sorted(paired)})")
+        return paired[key][metric]
+    out = []
+    for claim, text, lower in (("a", "(a) CaB-When has the lowest R_worst of the six", True),
+                               ("b", "(b) the full kernel beats before-only and after-only on E1 F1", False)):
+        row, others, metric = e1_comparisons(e1)[claim]
+        pairs = [(f"{row} - {k}", diff(row, k, metric), paired_verdict(diff(row, k, metric), lower)) for k in others]
+        cells = "; ".join(f"{k} {with_ci(*e1_cell(e1, k, metric))}" for k in [row, *others])
+        out.append(_paired_claim(text, pairs, cells))
 
     def e2m(export, switching, metric):
         return _e2_cell(e2, export, switching, metric)

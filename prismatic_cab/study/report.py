@@ -14,15 +14,16 @@ from pathlib import Path
 from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
 from prismatic_cab.eval.core.e1 import diff_cell
 from prismatic_cab.eval.core.results import E1Results, MethodId
+from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
-from prismatic_cab.study.claims import claims, e1_cell, method_key, pct, scripted_overrun, with_ci
+from prismatic_cab.study.claims import claims, e1_cell, e1_comparisons, method_key, pct, scripted_overrun, with_ci
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 from prismatic_cab.study.raw_files import raw_files_section
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.stages import SelectionChoice, TrainRun
 from prismatic_cab.study.summaries import AuditSummary, BankSplit, SingleSRSummary, banks_from_json
 from prismatic_cab.study.targets import targets_section
-from prismatic_cab.study.versus_controls import versus_controls
+from prismatic_cab.study.versus_controls import paired_against, versus_controls
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
 
@@ -358,8 +359,23 @@ def audit_section(out: Path, cases: dict) -> list[str]:
     return L + ["- reliability: [audit/reliability.png](audit/reliability.png) ([json](audit/reliability.json))"]
 
 
+def claim_differences(e1_dir: Path, e1: E1Results) -> dict[str, dict]:
+    """The paired differences claims (a) and (b) are judged by (``claims.e1_comparisons``), on the e1 stage's own
+    test scores under its frozen rules, with its bootstrap size."""
+    records = read_scores(e1_dir / "scores_test.jsonl")
+    out = {}
+    for row, others, _ in e1_comparisons(e1).values():
+        found = paired_against(records, e1_dir / "calibration.json", str(row), tuple(str(k) for k in others),
+                               e1.n_bootstrap)
+        out.update({f"{row} - {other}": d for other, d in found.items()})
+    return out
+
+
 def claims_section(verdicts: list[dict], scripted: E2Results) -> list[str]:
-    L = ["", "## Claims (judged from the CIs: overlap = inconclusive)", ""]
+    L = ["", "## Claims (judged from the CIs)", "",
+         "(a) and (b) compare rows on the same test episodes: judged from their paired difference (resampled episode "
+         "by episode, frozen dev rules), a CI containing 0 = inconclusive. (c) and (d) compare different rollouts: "
+         "judged from the two runs' own CIs, overlap = inconclusive.", ""]
     L += [f"- {c['claim']}: **{c['verdict']}** ({c['numbers']})"
           + (f"; to decide it -- {c['lever']}" if c["lever"] else "") for c in verdicts]
     L += ["", "Claim (c) again under scripted control (the expert acts, so Overrun measures the switch alone; beyond "
@@ -375,7 +391,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     records = {k: StageRecord.from_json(s, f"stage {k}") for k, s in stages.items()}
     e1, e2 = _load_e1(out / "e1" / "results.json"), _load_e2(out / "e2" / "results.json")
     status = versus_controls(out / "e1_controls")
-    verdicts = claims(e1, e2)
+    verdicts = claims(e1, e2, claim_differences(out / "e1", e1))
     scripted = _load_e2(out / "e2_scripted" / "results.json")
     L = _header(out, command, commit, records)
     L += ["", *selection_section(SelectionChoice.from_json(records["select"].summary, "stage select: summary"))]

@@ -19,6 +19,7 @@ methods themselves must change).
 from __future__ import annotations
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Results
+from prismatic_cab.eval.core.e1 import diff_cell
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 
@@ -95,16 +96,6 @@ def paired_episodes_to_decide(diff: dict) -> float | None:
     return max(1.0, ((hi - lo) / 2 / abs(diff["diff"])) ** 2)
 
 
-def signed_pct(x) -> str:
-    return "n/a" if x is None else f"{100 * x:+.1f}"
-
-
-def with_paired_ci(diff: dict) -> str:
-    """A paired difference in percent points with its CI, e.g. ``+4.0 [+1.2, +7.5]``."""
-    ci = diff["ci"] or [None, None]
-    return f"{signed_pct(diff['diff'])} [{signed_pct(ci[0])}, {signed_pct(ci[1])}]"
-
-
 def all_of(verdicts: list[str]) -> str:
     if verdicts and all(v == HOLDS for v in verdicts):
         return HOLDS
@@ -138,7 +129,7 @@ def paired_lever(pairs: list[tuple[str, dict, str]]) -> str:
         elif factor is None:
             parts.append(f"{name}: difference 0, more episodes cannot decide it")
         else:
-            parts.append(f"{name}: paired difference {with_paired_ci(diff)} points, about {factor:.1f}x the "
+            parts.append(f"{name}: paired difference {diff_cell(diff)} points, about {factor:.1f}x the "
                          "episodes if it held")
     return "; ".join(parts)
 
@@ -159,7 +150,7 @@ def _claim(text: str, pairs: list[tuple[str, tuple, tuple, str]], numbers: str) 
 
 
 def _paired_claim(text: str, pairs: list[tuple[str, dict, str]], numbers: str) -> dict:
-    paired = "; ".join(f"paired {name} {with_paired_ci(diff)}" for name, diff, _ in pairs)
+    paired = "; ".join(f"paired {name} {diff_cell(diff)}" for name, diff, _ in pairs)
     return {"claim": text, "verdict": all_of([v for *_, v in pairs]), "numbers": f"{numbers}; {paired}",
             "lever": paired_lever(pairs)}
 
@@ -181,11 +172,12 @@ def claims(e1: E1Results, e2: E2Results, paired: dict[str, dict]) -> list[dict]:
         if key not in paired:
             raise KeyError(f"report: no paired difference {key!r} for the claims (have: {sorted(paired)})")
         return paired[key][metric]
-    out = []
+    out, compared = [], e1_comparisons(e1)
     for claim, text, lower in (("a", "(a) CaB-When has the lowest R_worst of the six", True),
                                ("b", "(b) the full kernel beats before-only and after-only on E1 F1", False)):
-        row, others, metric = e1_comparisons(e1)[claim]
-        pairs = [(f"{row} - {k}", diff(row, k, metric), paired_verdict(diff(row, k, metric), lower)) for k in others]
+        row, others, metric = compared[claim]
+        diffs = {k: diff(row, k, metric) for k in others}
+        pairs = [(f"{row} - {k}", d, paired_verdict(d, lower)) for k, d in diffs.items()]
         cells = "; ".join(f"{k} {with_ci(*e1_cell(e1, k, metric))}" for k in [row, *others])
         out.append(_paired_claim(text, pairs, cells))
 

@@ -121,6 +121,26 @@ def claim_scores(worse_rows: tuple[str, ...]) -> dict[str, list[ScoreRecord]]:
     return out
 
 
+def test_claim_differences_take_r_worst_over_every_row_of_the_e1_stage(tmp_path):
+    """R_worst's regret is against the best row per group among those evaluated together: bootstrapped here for a
+    pair the stage's results lack, it must equal what the stage computed over all its rows."""
+    by_split = claim_scores(())
+    craft_misses = {14, 16, 18, 20, 22, 24}   # even episodes: craft:stick
+    for split, recs in by_split.items():
+        for j, r in enumerate(recs):
+            i = int(r.episode.removeprefix(split))
+            miss = {"cab/after": set(), "cab_when/full": {14, 15, 17, 19}}.get(r.method, craft_misses)
+            if i in miss:
+                recs[j] = ScoreRecord(r.method, r.episode, r.task, r.t_star, np.random.default_rng(i).random(60) * 0.1)
+    write_scores(tmp_path / "scores_test.jsonl", by_split["test"])
+    e1 = E1Results.from_json(run_e1(by_split["dev"], by_split["test"], tmp_path, bootstrap=200), "results")
+    stage = {k: v for k, v in e1.paired.items() if k.startswith("cab_when/full - ")}
+    assert stage and stage["cab_when/full - binary"]["r_worst"]["diff"] != 0
+    e1.paired.clear()   # every pair bootstrapped by claim_differences itself
+    again = {k: v for k, v in claim_differences(tmp_path, e1).items() if k.startswith("cab_when/full - ")}
+    assert len(again) == 5 and again == {k: stage[k] for k in again}
+
+
 def test_claims_a_and_b_are_judged_by_the_paired_difference_where_the_rows_cis_overlap(tmp_path):
     e2 = E2Results([entry("fs", 1.0, 0.0, 0.0), entry("cd", 0.0, 0.5, 0.0)])
     for worse_rows, verdict in ((("cab/before", "cab/after"), HOLDS), (("cab/full", "cab/before"), FAILS)):

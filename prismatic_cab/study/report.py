@@ -361,13 +361,19 @@ def audit_section(out: Path, cases: dict) -> list[str]:
 
 def claim_differences(e1_dir: Path, e1: E1Results) -> dict[str, dict]:
     """The paired differences claims (a) and (b) are judged by (``claims.e1_comparisons``), on the e1 stage's own
-    test scores under its frozen rules, with its bootstrap size."""
-    records = read_scores(e1_dir / "scores_test.jsonl")
-    out = {}
+    test scores under its frozen rules, with its bootstrap size: those of the stage's reference row as its results
+    hold them, the others bootstrapped here against every row of the stage (R_worst's regret is taken over the
+    methods evaluated together, so a subset of rows would give another R_worst than the table's)."""
+    out, records = {}, None
     for row, others, _ in e1_comparisons(e1).values():
-        found = paired_against(records, e1_dir / "calibration.json", str(row), tuple(str(k) for k in others),
-                               e1.n_bootstrap)
-        out.update({f"{row} - {other}": d for other, d in found.items()})
+        keys = {k: f"{row} - {k}" for k in others}
+        out.update({key: e1.paired[key] for key in keys.values() if key in e1.paired})
+        if all(key in out for key in keys.values()):
+            continue
+        records = records if records is not None else read_scores(e1_dir / "scores_test.jsonl")
+        everyone = tuple(m for m in e1.methods if m != str(row))
+        found = paired_against(records, e1_dir / "calibration.json", str(row), everyone, e1.n_bootstrap)
+        out.update({key: found[str(k)] for k, key in keys.items() if key not in out})
     return out
 
 

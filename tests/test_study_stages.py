@@ -205,3 +205,35 @@ def test_every_training_and_shard_command_of_a_preset_parses(tmp_path, preset):
         assert backbones == {"paligemma-tiny-wide"}
         assert histories == {(1, 1), (2, 20)}   # the select stage decides one frame against the spaced pair
         assert shards.frame_layout == "fovea"
+
+
+def test_a_methods_own_overrides_reach_its_training_only_and_yield_to_the_setting_and_ablation_rows(tmp_path):
+    """``full`` trains cab (How-ON) with scheduled sampling and no other method; an ablation row's override of the
+    same field (the ``ablations`` preset's teacher-forced row) comes after it and wins."""
+    from prismatic_cab.conf import parse_cli
+    from prismatic_cab.conf.training import TrainConfig
+
+    def parsed(p, method, overrides=()):
+        cmd = stages._train_cmd(p, method, tmp_path / method, tmp_path / "shards", overrides)
+        return parse_cli(TrainConfig, cmd[cmd.index("--config_path"):]).model.completion.scheduled_sampling
+    full = get_preset("full")
+    winner = dict(full.sweep)["wide_fs20"]
+    assert parsed(full, "cab", winner) == 0.5
+    assert parsed(full, "cab_when", winner) == 0.0
+    for m in ("binary", "hazard", "progress", "signed_distance"):    # their heads have no BPT inputs to sample
+        cmd = stages._train_cmd(full, m, tmp_path / m, tmp_path / "shards", winner)
+        assert "--model.completion.scheduled_sampling" not in cmd
+        parse_cli(TrainConfig, cmd[cmd.index("--config_path"):])
+    rows = dict(get_preset("ablations").ablations)
+    assert parsed(full, "cab", (*winner, *rows["teacher_forced"])) == 0.0
+    assert parsed(full, "cab", (*winner, *rows["K40"])) == 0.5    # the other rows keep the main run's sampling
+
+
+@pytest.mark.parametrize("entry, message", [
+    (("cab_when", ("--x", "1")), "the sweep method cab_when"),
+    (("nope", ("--x", "1")), "distinct methods of"),
+    (("cab", ("--x",)), "'--field', 'value' pairs"),
+])
+def test_a_preset_refuses_method_overrides_it_cannot_apply(entry, message):
+    with pytest.raises(ValueError, match=f"method_train_extra: expected .*{message}"):
+        replace(get_preset("smoke"), method_train_extra=(entry,))

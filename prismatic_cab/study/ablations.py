@@ -21,7 +21,7 @@ from prismatic_cab.study.runner import PY, SCRIPTS, THREADS, listing, run_comman
 from prismatic_cab.study.stages import chosen_setting, e2_command, train_all
 
 ABLATED = "cab"        # the method every ablation row retrains
-MAIN_ROW = "main"      # the main run's cab export: K = 20, a = 0, no scheduled sampling
+MAIN_ROW = "main"      # the main run's cab export: K = 20, a = 0, and the preset's own cab overrides
 
 
 def _dir(out: Path) -> Path:

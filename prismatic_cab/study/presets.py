@@ -22,14 +22,16 @@ global batch 16 per training (2 ranks x 8, data loaded in each rank's own proces
 the full run measured 60-75 samples/s this way against 57 for the learn preset's loader worker per rank, a different
 config, so no gain is claimed; 6000 and not the published study's 3000 because its dev curves still rose at 3000 and
 8 tasks at 3000 steps gave each task half the steps of the 4-task rows that reached test step AUROC 0.84) with 5 dev
-passes of 512 held-out examples; a 2-setting select sweep of CaB-When on the wide backbone (one frame / a pair of
+passes of 512 held-out examples; cab trained with scheduled sampling p = 0.5 (``CAB_SCHEDULED_SAMPLING``); a
+2-setting select sweep of CaB-When on the wide backbone (one frame / a pair of
 frames 20 steps apart, ``FULL_SWEEP``; the shards hold 21 context lines for it; the winner's run is the study's
-cab_when, its overrides every training's); banks of 6 episodes per task at the full 600 horizon (48 per
-split) drawn from 6 noised experts (noise 0 .. 0.5) and the six exports; E2 on 4 composites whose subtasks are all
-trained x 2 episodes at the full 1800 horizon (learned and scripted control); learned-control Single-SR over the 8
-trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10 points), learned-control actions decoded greedily
-(BPT tokens sampled); bootstrap 2000. The paper uses 50 episodes per
-task and a pretrained 3B model. The bank-shaped data of the earlier ``full`` (full-horizon recordings, no-event
+cab_when, its overrides every training's); banks of 12 episodes per task at the full 600 horizon (96 per
+split; 48 in the studies published before 2026-12-24, whose F1 CIs were +-11-13 points against the issue's +-10 and
+whose dev rule was picked on 29 events) drawn from 6 noised experts (noise 0 .. 0.5) and the six exports; E2 on 4
+composites whose subtasks are all trained x 2 episodes at the full 1800 horizon (learned and scripted control);
+learned-control Single-SR over the 8 trained tasks x 12 episodes (96 per method: a 95% CI of at most +-10 points),
+learned-control actions decoded greedily (BPT tokens sampled); bootstrap 2000. The paper uses 50 episodes per task and
+a pretrained 3B model. The bank-shaped data of the earlier ``full`` (full-horizon recordings, no-event
 segments, ``window_repeat 8``) is ``learn_bank_like``'s.
 
 ``learn`` -- issue 18's "does this stack still learn?" (``study/learn.py``): CaB and the binary baseline on the
@@ -38,8 +40,9 @@ of 16 at lr 3e-3 (action targets after t* masked, as ``full``) with dev curves, 
 task at T_max, E1 against the constant control, Single-SR of both policies (4 tasks x 8 episodes, greedy actions).
 Fields it does not use (E2, select, scripted) are set but never read.
 
-``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and scheduled
-sampling p = 0.5 (the main cab run is the K = 20, a = 0 row); it shares ``full``'s folder and stages.
+``ablations`` -- ``full`` plus five retrainings of ``cab``: K = 40 / 60, jitter a = 10 / 20, and teacher-forced BPT
+inputs (scheduled sampling p = 0, the paper's; the main cab run is the K = 20, a = 0, p = 0.5 row); it shares
+``full``'s folder and stages.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ from prismatic_cab.study.runner import listing
 
 METHODS = ("binary", "hazard", "progress", "signed_distance", "cab_when", "cab")
 BPT_METHODS = ("cab_when", "cab")
+SWEEP_METHOD = "cab_when"   # the select stage sweeps it; its winning run is the study's cab_when run
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,10 @@ class StudyPreset:
     # learned-control E2: actions decoded at their mode (``evaluate.py --greedy_actions``; a How-ON BPT token is still
     # sampled); False = sampled at temperature 1
     e2_greedy_actions: bool = False
+    # (method, train.py overrides) of one method's study trainings (and of the ablation rows of ``cab``), after
+    # ``train_extra`` and before the select winner's and an ablation row's overrides, so those win; the sweep method
+    # is not allowed here (its study run is the select stage's winning run); () = none
+    method_train_extra: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, expected: str) -> None:
@@ -142,6 +150,12 @@ class StudyPreset:
         need("--crop.negatives_per_recording" not in shards or shards.get("--tasks") == listing(self.tasks),
              "shards_extra", f"'--tasks' = the preset's tasks {list(self.tasks)} beside --crop.negatives_per_recording "
              "(no-event segments of untrained tasks would be trained on)")
+        extra_methods = [m for m, _ in self.method_train_extra]
+        need(len(set(extra_methods)) == len(extra_methods) and set(extra_methods) <= set(METHODS) - {SWEEP_METHOD},
+             "method_train_extra", f"distinct methods of {[m for m in METHODS if m != SWEEP_METHOD]} (the sweep "
+             f"method {SWEEP_METHOD}'s study run is the select stage's)")
+        need(all(len(a) % 2 == 0 and all(x.startswith("--") for x in a[::2]) for _, a in self.method_train_extra),
+             "method_train_extra", "overrides as '--field', 'value' pairs")
         rows = [row for row, _ in self.ablations]
         need(len(set(rows)) == len(rows) and all(r.isidentifier() and r != "main" for r in rows), "ablations",
              "distinct row names (identifiers other than 'main', the main cab run)")
@@ -150,6 +164,10 @@ class StudyPreset:
 
     def to_json(self) -> dict:
         return asdict(self)
+
+    def train_extra_of(self, method: str) -> tuple[str, ...]:
+        """``method``'s own train.py overrides (``method_train_extra``); () for a method without any."""
+        return next((args for m, args in self.method_train_extra if m == method), ())
 
 
 #: the select stage's settings of the sweep method (CaB-When), both on ``paligemma-tiny-wide`` (twice the tiny
@@ -208,11 +226,16 @@ LEARNING_TRAINING = (*LEARNING_RATE, "--model.freeze_vision", "false")
 #: task's examples listed round(largest task's / its own) times -- the short GUI crops of craft and smelt were 10% of
 #: the draws, and the 4-task policy then never clicked in a GUI (task balance: craft 0 -> 12 of 16 at equal steps)
 ACTING_TRAINING = ("--model.num_frames", "1", "--data.task_balance", "true")
+#: CaB (How-ON) feeds the BPT token of the step before into each chunk position: teacher-forced, positions 1-5 learn
+#: to copy it (BPT loss 0.06) and in deployment copy their own sampled token, one wrong phase carried through the
+#: chunk (exposure bias). On the eighteenth session's study banks cab trained with p = 0.5 of those inputs sampled
+#: from the model scored deployed F1 78.9 against 57.1, paired +21.7 [+7.6, +36.8], as high as the teacher-free
+#: chunk position 0 (79.5) (docs/results/testbed_sweep.md, nineteenth session). Off in the paper; a flag here.
+CAB_SCHEDULED_SAMPLING = ("cab", ("--model.completion.scheduled_sampling", "0.5"))
 #: the fovea frame layout (``build_shards.py --frame_layout fovea``): the bottom half of each frame holds the source
 #: pixels around the crosshair, or the GUI cursor, one for one -- what a click on a slot has to read
 FOVEA_SHARDS = ("--frame_layout", "fovea", "--fovea_source_width", "224")
 
-SWEEP_METHOD = "cab_when"
 
 PRESETS: dict[str, StudyPreset] = {
     "smoke": StudyPreset(
@@ -231,7 +254,7 @@ PRESETS: dict[str, StudyPreset] = {
         name="full", tasks=FULL_TASKS,
         train_episodes_per_task=96, train_noise=0.1, data_seed=0, max_steps=6000, save_interval=1000,
         global_batch_size=16,
-        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=0, bank_episodes_per_task=6,
+        per_device_batch_size=8, train_nproc=2, parallel=1, loader_workers=0, bank_episodes_per_task=12,
         bank_horizon=0, bank_experts=FULL_BANK_EXPERTS, bootstrap=2000,
         e2_composites=("mine:oak_log+craft:crafting_table", "mine:oak_log+craft:stick",
                        "mine:iron_ore+smelt:iron_ingot", "combat:cow+smelt:cooked_beef"),
@@ -239,7 +262,8 @@ PRESETS: dict[str, StudyPreset] = {
         e2_single_episodes_per_task=12, e2_single_tasks=FULL_TASKS, scripted_noise=0.1, dev_episodes_per_task=8,
         dev_passes=5, dev_examples=512, train_extra=(*LEARNING_TRAINING, *POST_EVENT_MASKED, *ACTING_TRAINING),
         frame_size=224, pipeline="study", record_extra=LEARNING_RECORDINGS + OBSERVABLE_RECORDINGS,
-        shards_extra=(*FOVEA_SHARDS, *SPACED_PAIR_CONTEXT), e2_greedy_actions=True),
+        shards_extra=(*FOVEA_SHARDS, *SPACED_PAIR_CONTEXT), e2_greedy_actions=True,
+        method_train_extra=(CAB_SCHEDULED_SAMPLING,)),
 }
 
 
@@ -279,13 +303,14 @@ PRESETS["learn_bank_like"] = replace(
 
 
 #: the paper's ablations (ii) K in {20, 40, 60} and (iii) jitter a in {0, 10, 20} (20 and 0 are the main cab run),
-#: and issue 11's scheduled-sampling row (earlier BPT inputs sampled from the model with probability 0.5)
+#: and issue 11's scheduled-sampling row: the main cab run of ``full`` samples its earlier BPT inputs from the model
+#: with probability 0.5 (``CAB_SCHEDULED_SAMPLING``), so the row is the paper's teacher-forced p = 0
 ABLATION_ROWS = (
     ("K40", ("--model.completion.K", "40")),
     ("K60", ("--model.completion.K", "60")),
     ("jitter10", ("--data.t_star_jitter", "10")),
     ("jitter20", ("--data.t_star_jitter", "20")),
-    ("sched_sampling", ("--model.completion.scheduled_sampling", "0.5")),
+    ("teacher_forced", ("--model.completion.scheduled_sampling", "0")),
 )
 PRESETS["ablations"] = replace(PRESETS["full"], name="ablations", ablations=ABLATION_ROWS)
 

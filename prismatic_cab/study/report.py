@@ -184,11 +184,13 @@ def ablation_section(out: Path, p) -> list[str]:
         return (f"{with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(e1, k, 'false_completion'))} | "
                 f"{with_ci(*composite)} | {with_ci(*sr2)} |")
     overrides = {row: " ".join(args) for row, args in p.ablations}
+    main = " ".join(("K = 20, a = 0", *p.train_extra_of("cab")))
     L = ["## Ablations (the `cab` method retrained per row; E1 test bank, E2 composites under CD)", "",
-         "Rows are paired on the same banks and E2 seeds; `main` is the study's `cab` run (K = 20, a = 0, "
-         "scheduled sampling off). Jittered rows train on t* + eps and are evaluated with the clean t*.", "",
+         f"Rows are paired on the same banks and E2 seeds; `main` is the study's `cab` run ({main}); every row "
+         "also trains with the main run's own overrides, its own coming after them. Jittered rows train on "
+         "t* + eps and are evaluated with the clean t*.", "",
          "| row | overrides | E1 F1 | E1 False Completion | E2 Composite-SR | SR_{2|1} |", "|---|---|---|---|---|---|"]
-    L += [f"| {row} | {'K = 20, a = 0' if row == MAIN_ROW else overrides[row]} | " + cells(row)
+    L += [f"| {row} | {main if row == MAIN_ROW else overrides[row]} | " + cells(row)
           for row in [MAIN_ROW, *overrides]]
     return L + [""]
 

@@ -211,7 +211,7 @@ def _train_cmd(p: StudyPreset, method: str, run_dir: Path, data_root: Path, over
             "--save_interval", str(p.save_interval), "--log_interval", str(max(1, p.max_steps // 30)),
             "--data.num_workers", str(p.loader_workers), "--dev_shards", str(data_root.parent / "dev_shards"),
             "--dev_interval", str(max(1, p.max_steps // p.dev_passes)), "--dev_examples", str(p.dev_examples),
-            *p.train_extra, *overrides, *resume]
+            *p.train_extra, *p.train_extra_of(method), *overrides, *resume]
 
 
 def train_all(stage: str, out: Path, p: StudyPreset, runs: list[tuple[str, str, Path, tuple[str, ...]]]) -> dict:

@@ -20,11 +20,12 @@ demo: $(STAMP)
 
 # the testbed study, full preset (issue 18: sized for <= 4 hours on 2 cores; resumes from its done markers)
 study: $(STAMP)
-	$(PY) vla_scripts/run_study.py --preset full --out runs/study
+	$(PY) vla_scripts/run_study.py --preset full --out runs/study --levers docs/results/testbed_levers.jsonl
 
 # the full study plus the ablation rows (K, timestamp jitter, scheduled sampling), in the same folder
 study-ablations: $(STAMP)
-	$(PY) vla_scripts/run_study.py --preset ablations --out runs/study --publish docs/results/testbed.md
+	$(PY) vla_scripts/run_study.py --preset ablations --out runs/study --levers docs/results/testbed_levers.jsonl \
+		--publish docs/results/testbed.md
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -39,6 +39,19 @@ def test_run_study_refuses_an_unknown_preset_before_making_its_folder(tmp_path):
     assert not (tmp_path / "study").exists()
 
 
+def test_run_study_refuses_a_bad_lever_ledger_before_making_its_folder(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_study_cli", REPO_ROOT / "vla_scripts" / "run_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    ledger = tmp_path / "levers.jsonl"
+    ledger.write_text('{"target": "cab/full E1 F1"}\n')
+    with pytest.raises(SystemExit, match=r"levers.jsonl:1: missing field 'lever'"):
+        module.main(["--preset", "smoke", "--out", str(tmp_path / "study"), "--levers", str(ledger)])
+    assert not (tmp_path / "study").exists()
+
+
 def test_run_study_keeps_the_commit_of_every_earlier_call(tmp_path):
     import importlib.util
 

@@ -264,6 +264,11 @@ def test_the_targets_read_the_goals_off_the_rows(tmp_path):
     assert half.value == pytest.approx(0.125) and half.met is False   # +-12.5 points: wider than +-10
     assert policy["cab Composite-SR, CD, learned control"].met is False   # 0 is not > 0
     assert policy["cab_when Composite-SR, CD, learned control"].met is None   # never run: not measured
+    # the keys a lever ledger files under (tests/test_study_levers.py checks the repository's ledger against them)
+    assert control["binary F1 minus constant (paired)"].key == "binary F1 minus constant"
+    assert {t.key for t in policy.values()} == {"cab Single-SR", "cab Single-SR CI half-width", "cab Composite-SR, CD",
+                                                "cab_when Composite-SR, CD"}
+    assert {t.key for t in detection.values()} == set(detection)
 
 
 def test_method_key_prefers_the_readout_row_then_the_bare_name(tmp_path):

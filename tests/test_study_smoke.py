@@ -37,7 +37,8 @@ CLAIMS = ("(a) CaB-When has the lowest R_worst", "(b) the full kernel beats", "(
 def _run(out: Path) -> tuple[dict, float]:
     start = time.perf_counter()
     proc = subprocess.run([sys.executable, str(ROOT / "vla_scripts" / "run_study.py"), "--preset", "smoke",
-                           "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=900)
+                           "--out", str(out), "--levers", str(ROOT / "docs" / "results" / "testbed_levers.jsonl")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1]), time.perf_counter() - start
 
@@ -131,7 +132,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
                     "## Bank event rates", "## Wall time per stage", "reliability.png", "git commit",
                     "## Setting selection", "## Training", "## E2 Single-SR", "## E2 with scripted control",
                     "## Ablations", "| K40 |", "## Detection at chunk position 0", "- success:", "- false trigger:",
-                    "- late trigger:"):
+                    "- late trigger:", "### Levers tried on the missed targets", "Sources: S1: "):
         assert section in report, section
     assert "Decoding: actions greedy (argmax), BPT tokens sampled." in report   # the smoke preset's e2_greedy_actions
     verdicts = [line for line in report.splitlines() if line.startswith("- (")]

@@ -4,6 +4,8 @@
     python vla_scripts/run_study.py --preset full  --out runs/study           # <= 4 hours, resumable (make study)
     python vla_scripts/run_study.py --preset ablations --out runs/study      # full + the ablation rows
     python vla_scripts/run_study.py --preset learn --out runs/learn           # <= 30 min: does it still learn?
+    python vla_scripts/run_study.py --preset full --out runs/study --levers docs/results/testbed_levers.jsonl
+                                                # the report lists, per missed target, the levers tried on it
 
 Stages (``prismatic_cab.study.pipeline``, a graph run on the box's 2 cores): data (noised-expert VPT
 recordings -> shards), select (the preset's CaB-When sweep, by dev step AP), train (the six
@@ -28,6 +30,7 @@ from prismatic_cab.conf.scripts import StudyCliConfig
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study import learn, pipeline
 from prismatic_cab.study import stages as study_stages
+from prismatic_cab.study.levers import LedgerError, load_levers
 from prismatic_cab.study.presets import METHODS, get_preset, same_study
 from prismatic_cab.study.report import publish, write_report
 from prismatic_cab.study.runner import utc_now
@@ -56,6 +59,11 @@ def earlier_invocations(old: dict, path: Path) -> list[dict]:
 def main(argv: list[str]) -> dict:
     args = parse_cli(StudyCliConfig, argv)
     preset, out = get_preset(args.preset), Path(args.out).resolve()
+    if args.levers:
+        try:
+            load_levers(Path(args.levers), None)   # a bad ledger stops the study now, not at its report
+        except LedgerError as err:
+            raise SystemExit(str(err)) from None
     out.mkdir(parents=True, exist_ok=True)
     command = " ".join([Path(sys.executable).name, "vla_scripts/run_study.py", *argv])
     commit = git_commit()
@@ -88,8 +96,8 @@ def main(argv: list[str]) -> dict:
         stages.update(pipeline.run_all(out, preset))
         report_name = "report" if not preset.ablations else "report_ablations"
         report = pipeline.run_stage(out, report_name,
-                                    lambda: ([], write_report(out, command, commit, stages, preset)))
-    except pipeline.StageError as err:
+                                    lambda: ([], write_report(out, command, commit, stages, preset, args.levers)))
+    except (pipeline.StageError, LedgerError) as err:
         raise SystemExit(str(err)) from None
     if args.publish:
         publish(out, Path(args.publish))

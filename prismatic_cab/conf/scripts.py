@@ -27,6 +27,7 @@ class StudyCliConfig:
     preset: str = ""                     # study sizes: a preset of prismatic_cab.study.presets (smoke, full, ...)
     out: str = ""                        # study folder (stages resume from its done markers)
     publish: str = ""                    # also copy report.md and the files it links to here (docs/results/x.md)
+    levers: str = ""                     # a lever ledger for the report (docs/results/testbed_levers.jsonl)
 
     def __post_init__(self) -> None:
         require(bool(self.preset), "preset", "a study preset (--preset smoke | full | ablations | learn ...)",

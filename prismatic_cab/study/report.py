@@ -17,12 +17,13 @@ from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.study.claims import claims, e1_cell, e1_comparisons, method_key, pct, scripted_overrun, with_ci
+from prismatic_cab.study.levers import levers_section, load_levers
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 from prismatic_cab.study.raw_files import raw_files_section
 from prismatic_cab.study.runner import StageRecord
 from prismatic_cab.study.stages import SelectionChoice, TrainRun
 from prismatic_cab.study.summaries import AuditSummary, BankSplit, SingleSRSummary, banks_from_json
-from prismatic_cab.study.targets import targets_section
+from prismatic_cab.study.targets import target_rows, targets_section
 from prismatic_cab.study.versus_controls import paired_against, versus_controls
 from prismatic_cab.training.curves import plot_runs, read_metrics
 from prismatic_cab.util.io import atomic_write_text
@@ -394,8 +395,10 @@ def claims_section(verdicts: list[dict], scripted: E2Results) -> list[str]:
     return L
 
 
-def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None) -> dict:
-    """``out/report.md`` from the stages' results files and their markers (``stages``: ``run_stage``'s records)."""
+def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], preset=None,
+                 levers: str = "") -> dict:
+    """``out/report.md`` from the stages' results files and their markers (``stages``: ``run_stage``'s records);
+    ``levers``: a lever ledger (``study.levers``) shown under the targets, "" for none."""
     records = {k: StageRecord.from_json(s, f"stage {k}") for k, s in stages.items()}
     e1, e2 = _load_e1(out / "e1" / "results.json"), _load_e2(out / "e2" / "results.json")
     status = versus_controls(out / "e1_controls")
@@ -416,7 +419,9 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
         L += ["", *ablation_section(out, preset)]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
     L += audit_section(out, AuditSummary.from_json(records["audit"].summary, "stage audit: summary").cases)
-    L += targets_section(e1, status, e2, e2_single)
+    rows = target_rows(e1, status, e2, e2_single)
+    L += targets_section(rows)
+    L += levers_section(None if not levers else load_levers(Path(levers), {t.key for t, _ in rows}), rows, levers)
     L += claims_section(verdicts, scripted)
     L += raw_files_section(out, e1)
     L.append("")

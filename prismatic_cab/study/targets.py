@@ -21,8 +21,11 @@ from prismatic_cab.study.presets import BPT_METHODS, METHODS
 
 @dataclass(frozen=True)
 class Target:
-    """One goal: what, the goal as text, the measured value and CI, and the two readings."""
+    """One goal: its ledger key, what (as the table shows it), the goal as text, the measured value and CI, and
+    the two readings. ``key`` is ``what`` without the parts that change between studies (episode counts, "paired",
+    "learned control"): the name a lever ledger (``study.levers``) files a lever under."""
 
+    key: str
     what: str
     goal: str
     value: float | None
@@ -41,34 +44,35 @@ def _yes(flag: bool | None) -> str:
     return "n/a" if flag is None else ("yes" if flag else "**no**")
 
 
-def _at_least(what: str, goal: float, cell: tuple, percent: bool = True, strict: bool = False) -> Target:
+def _at_least(key: str, what: str, goal: float, cell: tuple, percent: bool = True, strict: bool = False) -> Target:
     value, ci = cell
     shown = pct(goal) if percent else f"{goal:.2f}"
     if value is None:
-        return Target(what, (">" if strict else ">=") + f" {shown}", None, None, None, None)
+        return Target(key, what, (">" if strict else ">=") + f" {shown}", None, None, None, None)
     low = ci[0] if ci and ci[0] is not None else None
     ok = value > goal if strict else value >= goal
     clears = None if low is None else (low > goal if strict else low >= goal)
-    return Target(what, (">" if strict else ">=") + f" {shown}", value, ci, ok, clears)
+    return Target(key, what, (">" if strict else ">=") + f" {shown}", value, ci, ok, clears)
 
 
-def _at_most(what: str, goal: float, cell: tuple) -> Target:
+def _at_most(key: str, goal: float, cell: tuple) -> Target:
     value, ci = cell
     if value is None:
-        return Target(what, f"<= {pct(goal)}", None, None, None, None)
+        return Target(key, key, f"<= {pct(goal)}", None, None, None, None)
     high = ci[1] if ci and ci[1] is not None else None
-    return Target(what, f"<= {pct(goal)}", value, ci, value <= goal, None if high is None else high <= goal)
+    return Target(key, key, f"<= {pct(goal)}", value, ci, value <= goal, None if high is None else high <= goal)
 
 
 def detection_targets(e1: E1Results) -> list[tuple[Target, bool]]:
     """CaB/full on the test bank; each with whether it is shown in percent."""
     row = e1.row(method_key(e1, "cab", "full"))
-    return [(_at_least("cab/full step AUROC", 0.90, (row.test.step_auroc, row.ci_of("step_auroc")), percent=False),
-             False),
-            (_at_least("cab/full E1 F1", 0.85, (row.test.f1, row.ci_of("f1"))), True),
+    auroc, f1 = "cab/full step AUROC", "cab/full E1 F1"
+    return [(_at_least(auroc, auroc, 0.90, (row.test.step_auroc, row.ci_of("step_auroc")), percent=False), False),
+            (_at_least(f1, f1, 0.85, (row.test.f1, row.ci_of("f1"))), True),
             (_at_most("cab/full False Completion", 0.20, (row.test.false_completion, row.ci_of("false_completion"))),
              True),
-            (_at_least("cab/full one-shot F1", 0.70, (row.test.oneshot.f1, row.ci_of("oneshot_f1"))), True)]
+            (_at_least("cab/full one-shot F1", "cab/full one-shot F1", 0.70,
+                       (row.test.oneshot.f1, row.ci_of("oneshot_f1"))), True)]
 
 
 def control_targets(e1: E1Results, controls: dict[str, dict]) -> list[tuple[Target, bool]]:
@@ -78,7 +82,8 @@ def control_targets(e1: E1Results, controls: dict[str, dict]) -> list[tuple[Targ
         key = str(method_key(e1, m))
         diff = controls[key]["minus_constant"]["f1"]
         low = diff["ci"][0]
-        out.append((Target(f"{key} F1 minus constant (paired)", "CI above 0", diff["diff"], diff["ci"],
+        out.append((Target(f"{key} F1 minus constant", f"{key} F1 minus constant (paired)", "CI above 0",
+                           diff["diff"], diff["ci"],
                            diff["diff"] > 0, None if low is None else low > 0), True))
     return out
 
@@ -91,19 +96,27 @@ def policy_targets(e2: E2Results, e2_single: E2Results) -> list[tuple[Target, bo
         if entry is None:
             continue
         value, ci = entry.cell("single_sr")
-        out.append((_at_least(f"{m} Single-SR ({entry.n_single} episodes)", 0.50, (value, ci)), True))
+        out.append((_at_least(f"{m} Single-SR", f"{m} Single-SR ({entry.n_single} episodes)", 0.50, (value, ci)),
+                    True))
         if value is not None and ci and None not in ci:
             half = (ci[1] - ci[0]) / 2
-            out.append((Target(f"{m} Single-SR CI half-width", "<= 10.0", half, None, half <= 0.10, None), True))
+            width = f"{m} Single-SR CI half-width"
+            out.append((Target(width, width, "<= 10.0", half, None, half <= 0.10, None), True))
     for m in BPT_METHODS:
         entry = e2.entry(m, "cd")
         cell = (None, None) if entry is None else entry.cell("composite_sr")
-        out.append((_at_least(f"{m} Composite-SR, CD, learned control", 0.0, cell, strict=True), True))
+        out.append((_at_least(f"{m} Composite-SR, CD", f"{m} Composite-SR, CD, learned control", 0.0, cell,
+                              strict=True), True))
     return out
 
 
-def targets_section(e1: E1Results, controls: dict[str, dict], e2: E2Results, e2_single: E2Results) -> list[str]:
-    rows = [*detection_targets(e1), *control_targets(e1, controls), *policy_targets(e2, e2_single)]
+def target_rows(e1: E1Results, controls: dict[str, dict], e2: E2Results,
+                e2_single: E2Results) -> list[tuple[Target, bool]]:
+    """Every goal of the study, each with whether it is shown in percent (the table's order)."""
+    return [*detection_targets(e1), *control_targets(e1, controls), *policy_targets(e2, e2_single)]
+
+
+def targets_section(rows: list[tuple[Target, bool]]) -> list[str]:
     L = ["", "## Issue 18's targets (test bank and learned control; 95% CIs)", "",
          "\"met\" reads the point value, \"CI clears\" whether the whole CI is on the goal's side. Rates in percent; "
          "step AUROC as a fraction.", "", "| target | goal | measured | met | CI clears |", "|---|---|---|---|---|"]

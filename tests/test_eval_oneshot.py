@@ -17,7 +17,14 @@ from prismatic_cab.eval.app.entrypoint import run_evaluation
 from prismatic_cab.eval.core.calibration import calibrate
 from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.e1 import evaluate_e1, run_e1
-from prismatic_cab.eval.core.metrics import DELTA, always_fire_f1, e1_from_counts, oneshot_indicators, oneshot_summary
+from prismatic_cab.eval.core.metrics import (
+    DELTA,
+    always_fire_f1,
+    e1_from_counts,
+    fc_to_beat_always_fire,
+    oneshot_indicators,
+    oneshot_summary,
+)
 from prismatic_cab.eval.core.scores_io import ScoreRecord, write_scores
 from prismatic_cab.eval.core.step_ranking import PooledSteps, step_metrics, window_labels
 from prismatic_cab.eval.core.switching import SwitchRule, aggregate, triggers
@@ -63,6 +70,27 @@ def test_a_detector_firing_early_on_half_the_events_is_premature_there():
     edge = [np.eye(T, dtype=bool)[k] for k in (80, 79, 120, 121)]  # window [80, 120] inclusive
     assert oneshot_indicators(edge, [100] * 4, ["a:b"] * 4).outcome.tolist() == ["tp", "premature", "tp", "late"]
     assert always_fire_f1(4, 6) == pytest.approx(8 / 10)
+
+
+def test_the_false_completion_bound_decides_whether_f1_beats_always_fire():
+    """Every count table of small banks: F1 above always-fire's exactly when FC is below (recall - p) / (1 - p)."""
+    checked = 0
+    for events in range(1, 8):
+        for none in range(1, 8):
+            for tp in range(events + 1):
+                for fp in range(none + 1):
+                    recall, fc = tp / events, fp / none
+                    f1 = float(e1_from_counts(tp, events - tp, fp, none - fp)["f1"])
+                    bound = fc_to_beat_always_fire(recall, events, events + none)
+                    floor = always_fire_f1(events, events + none)
+                    if abs(fc - bound) > 1e-9:   # on the bound itself the two F1s tie
+                        assert (f1 > floor) == (fc < bound), (tp, events, fp, none)
+                    else:
+                        assert f1 == pytest.approx(floor)
+                    checked += 1
+    assert checked > 1000
+    assert fc_to_beat_always_fire(0.774, 31, 48) == pytest.approx((0.774 - 31 / 48) / (17 / 48))   # ~0.36
+    assert fc_to_beat_always_fire(0.5, 4, 4) is None   # no episode without an event: no False Completion at all
 
 
 def brute_auroc_ap(scores, labels):

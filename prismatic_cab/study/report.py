@@ -13,6 +13,7 @@ from pathlib import Path
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
 from prismatic_cab.eval.core.e1 import diff_cell
+from prismatic_cab.eval.core.metrics import fc_to_beat_always_fire
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
@@ -268,15 +269,20 @@ def e1_section(e1: E1Results, status: dict[str, dict]) -> list[str]:
     L = ["", "## E1 (Table 1): six methods, test bank, 95% hierarchical-bootstrap CIs (percent)", "",
          f"Always-fire F1 on this bank: {pct(e1.always_fire_f1)} (2E / (2E + N): the paper's F1 floor). "
          "One-shot F1 reads each episode's first trigger only (Premature: first trigger before t* - 20, of the "
-         "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate).", "",
-         "| method | F1 | False Completion | group F1 (" + "/".join(groups) + ") | R_worst | one-shot F1 | Premature "
-         "| step AUROC | step AP | vs controls |",
-         "|---|---|---|---|---|---|---|---|---|---|"]
+         "events); step AUROC / AP rank the raw per-step score (AP of a constant = the in-window base rate). "
+         "FC to beat always-fire: the False Completion below which the row's F1 would exceed always-fire's at the "
+         "row's recall, (recall - p) / (1 - p) with p the bank's event rate (F1's own algebra; negative: its recall "
+         "is below p, no False Completion would do).", "",
+         "| method | F1 | False Completion | recall | FC to beat always-fire | group F1 (" + "/".join(groups)
+         + ") | R_worst | one-shot F1 | Premature | step AUROC | step AP | vs controls |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in METHODS:
         k = method_key(e1, m)
         row = e1.row(k)
         test = row.test
+        bound = None if test.recall is None else fc_to_beat_always_fire(test.recall, e1.n_events, e1.n_episodes)
         L.append(f"| {k} | {with_ci(*e1_cell(e1, k, 'f1'))} | {with_ci(*e1_cell(e1, k, 'false_completion'))} | "
+                 f"{pct(test.recall)} | {pct(bound)} | "
                  + "/".join(pct(test.group_f1.get(g)) for g in groups)
                  + f" | {with_ci(*e1_cell(e1, k, 'r_worst'))} | {with_ci(test.oneshot.f1, row.ci_of('oneshot_f1'))}"
                  f" | {test.oneshot.premature}/{test.n_events} | {_num(test.step_auroc, 3)}"

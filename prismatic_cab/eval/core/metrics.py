@@ -260,6 +260,19 @@ def always_fire_f1(n_events: int, n_episodes: int) -> float:
     return float(e1_from_counts(n_events, 0, n_none, 0)["f1"])
 
 
+def fc_to_beat_always_fire(recall: float, n_events: int, n_episodes: int) -> float | None:
+    """The False Completion below which a rule with this recall has a higher E1 F1 than always-fire on this bank.
+
+    Why: F1 = 2TP / (2TP + FP + FN) mixes the two kinds of episode, so whether a detector beats the constant control
+    is not visible from its F1 alone. With p = E / n_episodes, recall r and False Completion f, 2TP + FP + FN is
+    N_all (2pr + (1 - p) f + p (1 - r)), and F1 > 2p / (1 + p) exactly when r - p > (1 - p) f: each point of recall
+    lost must be paid for by 1 / (1 - p) points of False Completion. None for a bank without a no-event episode."""
+    if n_events >= n_episodes:
+        return None
+    p = n_events / n_episodes
+    return (recall - p) / (1.0 - p)
+
+
 # ----------------------------------------------------------------------------------------- E2
 @dataclass(frozen=True)
 class E2Indicators:

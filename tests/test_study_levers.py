@@ -60,6 +60,13 @@ def test_each_missed_target_lists_its_levers_in_date_order_and_a_target_without_
                               line(target=fc.key, before=85.7, after=47.1, difference=None),
                               line(target=fc.key, before=60.0, after=40.0, difference=None)), {fc.key})
     assert "3 lever(s), 2 moved it toward the goal" in "\n".join(levers_section(lower, [(fc, True)], "fc"))
+    share = Target("test bank episodes with an event", "share", "40.0-60.0", 0.646, None, False, False, (0.4, 0.6))
+    nearer = load_levers(write(tmp_path / "share.jsonl",   # toward the band's middle (50), from either side
+                               line(target=share.key, before=64.6, after=55.0, difference=None),
+                               line(target=share.key, before=30.0, after=45.0, difference=None),
+                               line(target=share.key, before=52.0, after=60.0, difference=None),
+                               line(target=share.key, before=64.6, after=70.0, difference=None)), {share.key})
+    assert "4 lever(s), 2 moved it toward the goal" in "\n".join(levers_section(nearer, [(share, True)], "s"))
     assert "**cab Single-SR (96 episodes)** (goal >= 85.0): no lever measured against it." in text
     assert "met anyway" not in text and "targets this study meets (not shown): binary Single-SR." in text
     assert "No lever ledger" in "\n".join(levers_section(None, rows, ""))
@@ -98,7 +105,7 @@ def test_an_unknown_target_passes_the_start_check_and_stops_the_report(tmp_path)
 
 def test_the_repository_ledger_is_valid_against_a_full_reports_targets():
     methods = ("binary", "hazard", "progress", "signed_distance", "cab_when/full", "cab/full")
-    keys = {"cab/full step AUROC", "cab/full E1 F1", "cab/full False Completion", "cab/full one-shot F1",
+    keys = {"test bank episodes with an event", "cab/full step AUROC", "cab/full E1 F1", "cab/full False Completion", "cab/full one-shot F1",
             *(f"{m} F1 minus constant" for m in methods),
             *(f"{m.split('/')[0]} Single-SR" for m in methods), *(f"{m} Composite-SR, CD" for m in ("cab_when", "cab"))}
     levers = load_levers(LEDGER, keys)

@@ -133,8 +133,12 @@ def load_levers(path: Path, targets: set[str] | None) -> list[Lever]:
     return levers
 
 
-def _toward(lever: Lever, target: Target) -> bool:
-    """Whether the lever moved the quantity toward the target's goal (lower for an "<=" goal, higher otherwise)."""
+def _toward(lever: Lever, target: Target, percent: bool) -> bool:
+    """Whether the lever moved the quantity toward the target's goal: lower for an "<=" goal, nearer the band's
+    middle for a two-sided one (the ledger's values in percent where the table shows percent), higher otherwise."""
+    if target.band is not None:
+        middle = sum(target.band) / 2 * (100 if percent else 1)
+        return abs(lever.after - middle) < abs(lever.before - middle)
     return lever.after < lever.before if target.goal.startswith("<=") else lever.after > lever.before
 
 
@@ -156,7 +160,7 @@ def levers_section(levers: list[Lever] | None, rows: list[tuple[Target, bool]], 
         if not filed:
             L += ["", f"**{target.what}** (goal {target.goal}): no lever measured against it."]
             continue
-        toward = sum(_toward(lv, target) for lv in filed)
+        toward = sum(_toward(lv, target, percent) for lv in filed)
         L += ["", f"**{target.what}** (goal {target.goal}): {len(filed)} lever(s), {toward} moved it toward the goal.",
               "", "| lever | change | row | setting | before | after | difference [95% CI] | adopted | date | source |",
               "|---|---|---|---|---|---|---|---|---|---|"]

@@ -17,6 +17,8 @@ from prismatic_cab.eval.core.metrics import fc_to_beat_always_fire
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
+from prismatic_cab.eval.detection.bank import Bank
+from prismatic_cab.study.bank_mixture import event_share, mixture_section
 from prismatic_cab.study.claims import claims, e1_cell, e1_comparisons, method_key, pct, scripted_overrun, with_ci
 from prismatic_cab.study.levers import levers_section, load_levers
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
@@ -414,6 +416,8 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += ["", *selection_section(SelectionChoice.from_json(records["select"].summary, "stage select: summary"))]
     L += _training_part(out, records)
     L += bank_section(banks_from_json(records["banks"].summary, "stage banks: summary"), e1.groups)
+    banks = {split: Bank.load(out / "banks" / split) for split in ("dev", "test")}
+    L += mixture_section(banks)
     L += e1_section(e1, status)
     L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
     L += controls_section(status)
@@ -425,7 +429,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
         L += ["", *ablation_section(out, preset)]
     plots = sorted(p.name for p in (out / "audit").glob("audit_*.png"))
     L += audit_section(out, AuditSummary.from_json(records["audit"].summary, "stage audit: summary").cases)
-    rows = target_rows(e1, status, e2, e2_single)
+    rows = target_rows(e1, status, e2, e2_single, event_share(banks["test"]))
     L += targets_section(rows)
     L += levers_section(None if not levers else load_levers(Path(levers), {t.key for t, _ in rows}), rows, levers)
     L += claims_section(verdicts, scripted)

@@ -4,9 +4,9 @@ Why a table of its own: the issue sets goals a reader must be able to check at a
 method above the constant control, the policies' Single-SR and Composite-SR), and a missed goal is a finding to
 report with its numbers, not to leave out. "met" reads the point value; "CI clears" says whether the whole 95% CI
 lies on the goal's side (for the control comparison the paired difference's CI must lie above 0, which is the goal
-itself). The goals are the issue's: CaB/full step AUROC >= 0.90, E1 F1 >= 85, False Completion <= 20, one-shot F1
->= 70 (paper 90.5 / 13.4 for F1 / False Completion); Single-SR >= 50% with a CI of at most +-10 points; learned-control
-Composite-SR > 0 under CD.
+itself). The goals are the issue's: about half of the test bank's episodes holding an event (40-60%); CaB/full step
+AUROC >= 0.90, E1 F1 >= 85, False Completion <= 20, one-shot F1 >= 70 (paper 90.5 / 13.4 for F1 / False
+Completion); Single-SR >= 50% with a CI of at most +-10 points; learned-control Composite-SR > 0 under CD.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Results
 from prismatic_cab.eval.core.results import E1Results
+from prismatic_cab.study.bank_mixture import EVENT_SHARE_BAND, EventCount, wilson_interval
 from prismatic_cab.study.claims import method_key, pct, with_ci
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
 
@@ -32,6 +33,7 @@ class Target:
     ci: list | None
     met: bool | None        # None: not measured
     ci_clears: bool | None
+    band: tuple[float, float] | None = None   # a two-sided goal (low, high) in the value's units; None: one-sided
 
     def row(self, percent: bool = True) -> str:
         shown = with_ci(self.value, self.ci) if percent else (
@@ -110,10 +112,25 @@ def policy_targets(e2: E2Results, e2_single: E2Results) -> list[tuple[Target, bo
     return out
 
 
-def target_rows(e1: E1Results, controls: dict[str, dict], e2: E2Results,
-                e2_single: E2Results) -> list[tuple[Target, bool]]:
-    """Every goal of the study, each with whether it is shown in percent (the table's order)."""
-    return [*detection_targets(e1), *control_targets(e1, controls), *policy_targets(e2, e2_single)]
+def bank_target(test: EventCount) -> Target:
+    """The test bank's share of episodes with an event, about half (``EVENT_SHARE_BAND``); its CI is the Wilson
+    interval (the episodes' behaviours are independent draws from the pool), "clears" when it lies in the band."""
+    low, high = EVENT_SHARE_BAND
+    key = "test bank episodes with an event"
+    goal = f"{pct(low)}-{pct(high)} (about half)"
+    if not test.episodes:
+        return Target(key, key, goal, None, None, None, None, EVENT_SHARE_BAND)
+    ci = wilson_interval(test)
+    return Target(key, f"{key} ({test.events}/{test.episodes})", goal, test.share, list(ci),
+                  low <= test.share <= high, low <= ci[0] and ci[1] <= high, EVENT_SHARE_BAND)
+
+
+def target_rows(e1: E1Results, controls: dict[str, dict], e2: E2Results, e2_single: E2Results,
+                test_bank: EventCount | None = None) -> list[tuple[Target, bool]]:
+    """Every goal of the study, each with whether it is shown in percent (the table's order); the bank's share
+    first when ``test_bank`` is given."""
+    bank = [] if test_bank is None else [(bank_target(test_bank), True)]
+    return [*bank, *detection_targets(e1), *control_targets(e1, controls), *policy_targets(e2, e2_single)]
 
 
 def targets_section(rows: list[tuple[Target, bool]]) -> list[str]:

@@ -1,0 +1,71 @@
+"""The banks' behaviour mixture (study/bank_mixture.py) and the event-share target it feeds (study/targets.py)."""
+
+from pathlib import Path
+
+import pytest
+
+from prismatic_cab.eval.detection.bank import Bank, BankEpisode
+from prismatic_cab.study.bank_mixture import (
+    EventCount,
+    behaviour_label,
+    event_share,
+    mixture_section,
+    per_behaviour,
+    wilson_interval,
+)
+from prismatic_cab.study.targets import bank_target
+
+
+def bank(split: str, episodes: list[tuple[str, int | None]]) -> Bank:
+    """A bank of ``(behaviour, t_star)`` episodes (nothing on disk: the mixture reads the episode list only)."""
+    return Bank(Path("/nowhere") / split, split, tuple(
+        BankEpisode(f"{split}/mine-oak_log-{i:04d}", "mine:oak_log", "mine a log", i, b, t, 600)
+        for i, (b, t) in enumerate(episodes)))
+
+
+POOL_EPISODES = [("expert:0.4", 30), ("export:/s/exports/cab", None), ("expert:0.1", 12), ("expert:0.4", None),
+                 ("export:/s/exports/binary", 300), ("export:/s/exports/cab", 7), ("export:/s/exports/cab", None)]
+
+
+def test_each_behaviour_counts_its_own_episodes_and_events_in_the_tables_order():
+    rates = per_behaviour(bank("test", POOL_EPISODES))
+    assert list(rates) == ["expert:0.1", "expert:0.4", "binary", "cab"]   # experts by noise, then METHODS' order
+    assert rates["expert:0.4"] == EventCount(1, 2) and rates["cab"] == EventCount(1, 3)
+    assert rates["binary"] == EventCount(1, 1) and rates["expert:0.1"] == EventCount(1, 1)
+    assert event_share(bank("test", POOL_EPISODES)) == EventCount(4, 7)
+    assert behaviour_label("export:/a/b/exports/signed_distance") == "signed_distance"
+    assert behaviour_label("expert:0") == "expert:0"
+
+
+def test_the_wilson_interval_matches_its_closed_form_values():
+    low, high = wilson_interval(EventCount(5, 10))
+    assert (low, high) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
+    low, high = wilson_interval(EventCount(0, 10))
+    assert low == pytest.approx(0.0, abs=1e-12) and high == pytest.approx(0.2775, abs=1e-4)   # not below 0 at p = 0
+    assert wilson_interval(EventCount(0, 0)) is None
+
+
+def test_the_event_share_target_reads_the_band_and_its_ci():
+    half = bank_target(EventCount(48, 96))
+    assert half.met and half.ci_clears   # 50% [40.2, 59.8]: inside 40-60
+    assert half.key == "test bank episodes with an event" and half.what.endswith("(48/96)")
+    near = bank_target(EventCount(55, 96))
+    assert near.met and near.ci_clears is False   # 57.3%, its CI reaches past 60
+    low_side = bank_target(EventCount(42, 96))
+    assert low_side.met and low_side.ci_clears is False   # 43.8%, its CI reaches below 40
+    high = bank_target(EventCount(62, 96))
+    assert high.met is False   # 64.6%: the published bank's kind, too many events
+    assert bank_target(EventCount(36, 96)).met is False   # 37.5%: too few
+    assert bank_target(EventCount(0, 0)).met is None
+
+
+def test_the_section_shows_both_splits_the_subtotals_and_each_banks_always_fire_f1():
+    dev = bank("dev", [("expert:0.1", 5), ("export:/s/exports/cab", None)])
+    lines = mixture_section({"dev": dev, "test": bank("test", POOL_EPISODES)})
+    table = {line.split(" | ")[0].lstrip("| "): line for line in lines if line.startswith("| ")}
+    assert table["binary"] == "| binary | - | 1/1 (100.0%) |"
+    assert table["noised experts"] == "| noised experts | 1/1 (100.0%) | 2/3 (66.7%) |"
+    assert table["trained policies and others"] == "| trained policies and others | 0/1 (0.0%) | 2/4 (50.0%) |"
+    assert table["**all**"] == "| **all** | **1/2 (50.0%)** | **4/7 (57.1%)** |"
+    # 2E / (2E + N): dev 2 / 3, test 8 / 11
+    assert lines[-1] == "Always-fire F1 from p: dev 66.7; test 72.7."

@@ -2,12 +2,18 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from prismatic_cab.eval.core.calibration_file import CalibrationEntry, CalibrationFile
+from prismatic_cab.eval.core.scores_io import ScoreRecord
+from prismatic_cab.eval.core.switching import SwitchRule
 from prismatic_cab.eval.detection.bank import Bank, BankEpisode
 from prismatic_cab.study.bank_mixture import (
     EventCount,
     behaviour_label,
+    e1_by_kind,
+    e1_by_kind_section,
     event_share,
     mixture_section,
     per_behaviour,
@@ -69,3 +75,36 @@ def test_the_section_shows_both_splits_the_subtotals_and_each_banks_always_fire_
     assert table["**all**"] == "| **all** | **1/2 (50.0%)** | **4/7 (57.1%)** |"
     # 2E / (2E + N): dev 2 / 3, test 8 / 11
     assert lines[-1] == "Always-fire F1 from p: dev 66.7; test 72.7."
+
+
+def spike(at: list[int], length: int = 100) -> np.ndarray:
+    s = np.zeros(length)
+    s[at] = 1.0
+    return s
+
+
+def test_e1_by_behaviour_splits_table_1s_counts_by_who_played_the_episode():
+    """A binary rule (fires where the score reaches 1) on six episodes: the hits and false completions land on the
+    kind that played each one; a trigger only before the window is no hit (E1 counts a trigger in the window)."""
+    played = [("expert:0.1", 50, [52]), ("expert:0.4", 50, [10]), ("expert:0.4", None, []),
+              ("export:/s/exports/cab", 50, [40, 60]), ("export:/s/exports/binary", None, [5]),
+              ("export:/s/exports/cab", None, [])]
+    test = bank("test", [(b, t) for b, t, _ in played])
+    records = [ScoreRecord("binary", e.recording, e.task, e.t_star, spike(at))
+               for e, (_, _, at) in zip(test.episodes, played)]
+    records.append(ScoreRecord("other", test.episodes[0].recording, "mine:oak_log", 50, spike([])))
+    calibration = CalibrationFile(delta=5)
+    calibration.add(CalibrationEntry("binary", SwitchRule("binary", 1.0, 1), "binary", None))
+    calibration.add(CalibrationEntry("other", SwitchRule("binary", 1.0, 1), "binary", None))
+    by = e1_by_kind(records, calibration, test, ["binary"])["binary"]
+    experts, policies = by["noised experts"], by["trained policies"]
+    assert experts.hits == EventCount(1, 2) and experts.false == EventCount(0, 1)   # the spike at 10 is premature
+    assert policies.hits == EventCount(0, 1) and policies.false == EventCount(1, 2)   # 40 and 60: both outside +-5
+    calibration.delta = 10
+    wide = e1_by_kind(records, calibration, test, ["binary"])["binary"]["trained policies"]
+    assert wide.hits == EventCount(1, 1)   # with delta 10 the spike at 60 is in the window
+    stranger = [*records, ScoreRecord("binary", "test/mine-oak_log-9999", "mine:oak_log", None, spike([]))]
+    with pytest.raises(ValueError, match="'test/mine-oak_log-9999' of the binary scores is not in the bank"):
+        e1_by_kind(stranger, calibration, test, ["binary"])
+    lines = e1_by_kind_section({"binary": by})
+    assert lines[-1] == "| binary | 1/2 (50.0%) | 0/1 (0.0%) | 0/1 (0.0%) | 1/2 (50.0%) |"

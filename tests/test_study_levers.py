@@ -105,7 +105,8 @@ def test_an_unknown_target_passes_the_start_check_and_stops_the_report(tmp_path)
 
 def test_the_repository_ledger_is_valid_against_a_full_reports_targets():
     methods = ("binary", "hazard", "progress", "signed_distance", "cab_when/full", "cab/full")
-    keys = {"test bank episodes with an event", "cab/full step AUROC", "cab/full E1 F1", "cab/full False Completion", "cab/full one-shot F1",
+    keys = {"test bank episodes with an event",
+            "cab/full step AUROC", "cab/full E1 F1", "cab/full False Completion", "cab/full one-shot F1",
             *(f"{m} F1 minus constant" for m in methods),
             *(f"{m.split('/')[0]} Single-SR" for m in methods), *(f"{m} Composite-SR, CD" for m in ("cab_when", "cab"))}
     levers = load_levers(LEDGER, keys)

@@ -134,7 +134,7 @@ def test_smoke_study_end_to_end_and_resume(tmp_path):
                     "## Ablations", "| K40 |", "## Detection at chunk position 0", "- success:", "- false trigger:",
                     "- late trigger:", "### Levers tried on the missed targets", "Sources: S1: ",
                     "| recall | FC to beat always-fire |", "## Bank behaviour mixture", "| noised experts |",
-                    "| test bank episodes with an event ("):
+                    "| test bank episodes with an event (", "## E1 by behaviour", "| recall, noised experts |"):
         assert section in report, section
     assert "Decoding: actions greedy (argmax), BPT tokens sampled." in report   # the smoke preset's e2_greedy_actions
     verdicts = [line for line in report.splitlines() if line.startswith("- (")]

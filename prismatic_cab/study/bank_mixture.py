@@ -4,7 +4,9 @@ Why: issue 18 asks for banks drawn as an equal mixture over the behaviour pool w
 an event, because that share p sets the always-fire floor 2p / (1 + p) every detector's F1 is read against. The
 per-group table cannot show where p comes from; this one gives each behaviour's own success rate (the noised
 experts succeed most of the time, the trained policies rarely), which is what a change of the pool moves. Read from
-each bank's ``bank.json`` (every episode's behaviour), so it needs nothing beyond what the banks stage wrote.
+each bank's ``bank.json`` (every episode's behaviour), so it needs nothing beyond what the banks stage wrote. The
+same split of Table 1's counts (recall and False Completion on the experts' and on the policies' episodes) says where
+a row's false completions are made.
 """
 
 from __future__ import annotations
@@ -13,7 +15,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from prismatic_cab.eval.core.metrics import always_fire_f1
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
+from prismatic_cab.eval.core.metrics import always_fire_f1, episode_indicators
+from prismatic_cab.eval.core.scores_io import ScoreRecord
+from prismatic_cab.eval.core.switching import triggers
 from prismatic_cab.eval.detection.bank import Bank
 from prismatic_cab.study.claims import pct
 from prismatic_cab.study.presets import METHODS
@@ -103,4 +108,57 @@ def mixture_section(banks: dict[str, Bank]) -> list[str]:
     L.append("| **all** | " + " | ".join(f"**{c.cell()}**" for c in shares.values()) + " |")
     L += ["", "Always-fire F1 from p: " + "; ".join(
         f"{split} {pct(always_fire_f1(c.events, c.episodes))}" for split, c in shares.items() if c.episodes) + "."]
+    return L
+
+
+KINDS = ("noised experts", "trained policies")
+
+
+def kind_of(label: str) -> str:
+    return KINDS[0] if is_expert(label) else KINDS[1]
+
+
+@dataclass(frozen=True)
+class KindOutcome:
+    """One method on one kind of behaviour: events hit in the window (E1's recall) and no-event episodes fired on
+    (its False Completion)."""
+
+    hits: EventCount         # events = episodes with a trigger in the window, episodes = episodes with an event
+    false: EventCount        # events = episodes with any trigger, episodes = episodes without an event
+
+
+def e1_by_kind(records: list[ScoreRecord], calibration: CalibrationFile, bank: Bank,
+               methods: list[str]) -> dict[str, dict[str, KindOutcome]]:
+    """Each method's E1 outcomes split by the kind of behaviour that played the episode, under its frozen dev rule
+    (``triggers`` and ``episode_indicators``: the very rule and indicators Table 1 counts)."""
+    kinds = {e.recording: kind_of(behaviour_label(e.behaviour)) for e in bank.episodes}
+    out = {}
+    for method in methods:
+        rule = calibration.entry(method).rule
+        counts = {k: [0, 0, 0, 0] for k in KINDS}   # hit, events, fired, no-event
+        for r in (r for r in records if r.method == method):
+            if r.episode not in kinds:
+                raise ValueError(f"{bank.root}: episode {r.episode!r} of the {method} scores is not in the bank")
+            has_event, fired, hit = episode_indicators(triggers(r.scores, rule), r.t_star, calibration.delta)
+            c = counts[kinds[r.episode]]
+            if has_event:
+                c[0], c[1] = c[0] + hit, c[1] + 1
+            else:
+                c[2], c[3] = c[2] + fired, c[3] + 1
+        out[method] = {k: KindOutcome(EventCount(c[0], c[1]), EventCount(c[2], c[3])) for k, c in counts.items()}
+    return out
+
+
+def e1_by_kind_section(outcomes: dict[str, dict[str, KindOutcome]]) -> list[str]:
+    """Table 1's rows with recall and False Completion on each kind's episodes (where the False Completions are)."""
+    L = ["", "## E1 by behaviour (test bank, frozen dev rules: which episodes the events are missed and the false "
+         "completions made on)", "",
+         "Recall: events with a trigger in the window, of the events; False Completion: no-event episodes with any "
+         "trigger, of those episodes; each on the episodes the noised experts played and on those the trained "
+         "policies played.", "",
+         "| method | " + " | ".join(f"recall, {k}" for k in KINDS) + " | " + " | ".join(
+             f"False Completion, {k}" for k in KINDS) + " |", "|---|" + "---|" * (2 * len(KINDS))]
+    for method, by in outcomes.items():
+        L.append(f"| {method} | " + " | ".join(by[k].hits.cell() for k in KINDS) + " | "
+                 + " | ".join(by[k].false.cell() for k in KINDS) + " |")
     return L

@@ -12,13 +12,14 @@ import json
 from pathlib import Path
 
 from prismatic_cab.eval.closed_loop.e2_types import E2Entry, E2Results
+from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.e1 import diff_cell
 from prismatic_cab.eval.core.metrics import fc_to_beat_always_fire
 from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.eval.detection.bank import Bank
-from prismatic_cab.study.bank_mixture import event_share, mixture_section
+from prismatic_cab.study.bank_mixture import e1_by_kind, e1_by_kind_section, event_share, mixture_section
 from prismatic_cab.study.claims import claims, e1_cell, e1_comparisons, method_key, pct, scripted_overrun, with_ci
 from prismatic_cab.study.levers import levers_section, load_levers
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
@@ -419,6 +420,9 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     banks = {split: Bank.load(out / "banks" / split) for split in ("dev", "test")}
     L += mixture_section(banks)
     L += e1_section(e1, status)
+    L += e1_by_kind_section(e1_by_kind(read_scores(out / "e1" / "scores_test.jsonl"),
+                                       CalibrationFile.load(out / "e1" / "calibration.json"), banks["test"],
+                                       [str(method_key(e1, m)) for m in METHODS]))
     L += position0_section(e1, _load_e1(out / "e1_position0" / "results.json"))
     L += controls_section(status)
     e2_single = _load_e2(out / "e2_single" / "results.json")

@@ -7,6 +7,7 @@ import io
 import json
 import shutil
 import warnings
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from prismatic_cab.data.preprocess import FramePreprocessing, jpeg_roundtrip
 from prismatic_cab.data.vpt import decode_frames, jsonl_to_actions, read_jsonl
 from prismatic_cab.eval.closed_loop.e2 import plan_episodes
 from prismatic_cab.eval.detection.bank import BANK_FILE, EPISODE_FIELDS, Bank, BankError, read_episode
-from prismatic_cab.eval.detection.bank_builder import build_bank, index_recordings, plan_bank
+from prismatic_cab.eval.detection.bank_builder import build_bank, deal_behaviours, index_recordings, plan_bank
 from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import SEED_RANGES, check_seed
 
@@ -149,6 +150,30 @@ def test_build_bank_resumes_refuses_other_settings_and_redoes_lost_episodes(expe
     stem = lost[: -len(".episode.json")]
     assert redone == {lost, f"{stem}.mp4", f"{stem}.jsonl"}
     assert len(Bank.load(out).episodes) == 4
+    settings = json.loads((out / "bank_settings.json").read_text())   # a folder started before the behaviour deal
+    del settings["behaviour_deal"]
+    (out / "bank_settings.json").write_text(json.dumps(settings))
+    with pytest.raises(ValueError, match=r"other settings \(behaviour_deal: \[None\] -> \['round_robin_v1'\]"):
+        build_bank(out, "dev", TASKS, 2, EXPERT, horizon=60, progress=False)
+
+
+@pytest.mark.parametrize("n_tasks, per_task, pool", [(8, 12, 12), (8, 6, 12), (2, 7, 3), (3, 1, 5), (1, 4, 1)])
+def test_the_behaviours_are_dealt_as_an_equal_mixture_overall_and_within_every_task(n_tasks, per_task, pool):
+    behaviours = [f"expert:{k / 10}" for k in range(pool)]
+    dealt = deal_behaviours(n_tasks, per_task, behaviours, seed=0)
+    assert [len(d) for d in dealt] == [per_task] * n_tasks
+    overall = Counter(b for d in dealt for b in d)
+    n = n_tasks * per_task
+    assert all(n // pool <= overall[b] <= -(-n // pool) for b in behaviours)   # floor or ceil of N / P, each
+    for d in dealt:
+        within = Counter(d)
+        assert all(per_task // pool <= within[b] <= -(-per_task // pool) for b in behaviours)
+    assert deal_behaviours(n_tasks, per_task, behaviours, seed=0) == dealt   # a pure function of the settings
+    if pool > 2:   # another seed, another order of the pool
+        assert deal_behaviours(n_tasks, per_task, behaviours, seed=1) != dealt
+    three = ["expert:0.1", "expert:0.3", "expert:0.5"]
+    plan = plan_bank("dev", ["mine:dirt", "craft:oak_planks"], 4, three, seed=0)   # episode i plays deal[task][i]
+    assert [j["behaviour"] for j in plan] == [b for d in deal_behaviours(2, 4, three, 0) for b in d]
 
 
 def test_index_recordings_finds_the_events_the_bank_recorded(expert_bank, tmp_path):

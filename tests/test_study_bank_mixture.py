@@ -1,5 +1,6 @@
 """The banks' behaviour mixture (study/bank_mixture.py) and the event-share target it feeds (study/targets.py)."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from prismatic_cab.eval.core.switching import SwitchRule
 from prismatic_cab.eval.detection.bank import Bank, BankEpisode
 from prismatic_cab.study.bank_mixture import (
     EventCount,
+    behaviour_deal,
     behaviour_label,
     e1_by_kind,
     e1_by_kind_section,
@@ -43,6 +45,13 @@ def test_each_behaviour_counts_its_own_episodes_and_events_in_the_tables_order()
     assert behaviour_label("expert:0") == "expert:0"
 
 
+def test_the_deal_is_read_from_the_banks_own_file(tmp_path):
+    (tmp_path / "bank.json").write_text(json.dumps({"settings": {"behaviour_deal": "round_robin_v1"}, "episodes": []}))
+    assert behaviour_deal(Bank(tmp_path, "dev", ())) == "round_robin_v1"
+    (tmp_path / "bank.json").write_text(json.dumps({"settings": {"seed": 0}, "episodes": []}))
+    assert behaviour_deal(Bank(tmp_path, "dev", ())) is None   # built before the deal
+
+
 def test_the_wilson_interval_matches_its_closed_form_values():
     low, high = wilson_interval(EventCount(5, 10))
     assert (low, high) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
@@ -67,7 +76,9 @@ def test_the_event_share_target_reads_the_band_and_its_ci():
 
 def test_the_section_shows_both_splits_the_subtotals_and_each_banks_always_fire_f1():
     dev = bank("dev", [("expert:0.1", 5), ("export:/s/exports/cab", None)])
-    lines = mixture_section({"dev": dev, "test": bank("test", POOL_EPISODES)})
+    lines = mixture_section({"dev": dev, "test": bank("test", POOL_EPISODES)}, {"dev": None, "test": "round_robin_v1"})
+    assert ("Behaviours -- dev: drawn independently per episode (a bank built before the deal); test: dealt "
+            "round-robin from the pool, an equal mixture.") in lines[3]
     table = {line.split(" | ")[0].lstrip("| "): line for line in lines if line.startswith("| ")}
     assert table["binary"] == "| binary | - | 1/1 (100.0%) |"
     assert table["noised experts"] == "| noised experts | 1/1 (100.0%) | 2/3 (66.7%) |"

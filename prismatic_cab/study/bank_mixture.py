@@ -19,7 +19,7 @@ from prismatic_cab.eval.core.calibration_file import CalibrationFile
 from prismatic_cab.eval.core.metrics import always_fire_f1, episode_indicators
 from prismatic_cab.eval.core.scores_io import ScoreRecord
 from prismatic_cab.eval.core.switching import triggers
-from prismatic_cab.eval.detection.bank import Bank
+from prismatic_cab.eval.detection.bank import Bank, read_bank_json
 from prismatic_cab.study.claims import pct
 from prismatic_cab.study.presets import METHODS
 
@@ -90,14 +90,28 @@ def _subtotal(rates: dict[str, EventCount], expert: bool) -> EventCount:
     return EventCount(sum(c.events for c in picked), sum(c.episodes for c in picked))
 
 
-def mixture_section(banks: dict[str, Bank]) -> list[str]:
-    """Events per behaviour for each split's bank, the two kinds' subtotals, and each bank's share and floor."""
+def behaviour_deal(bank: Bank) -> str | None:
+    """How the bank's builder assigned behaviours (``bank_settings``' ``behaviour_deal``, kept in ``bank.json``);
+    None for a bank built before the deal, whose episodes each drew one independently."""
+    settings = read_bank_json(bank.root).get("settings")
+    return settings.get("behaviour_deal") if isinstance(settings, dict) else None
+
+
+def _assignment(deals: dict[str, str | None]) -> str:
+    return "; ".join(f"{split}: " + ("dealt round-robin from the pool, an equal mixture" if deal else
+                                     "drawn independently per episode (a bank built before the deal)")
+                     for split, deal in deals.items())
+
+
+def mixture_section(banks: dict[str, Bank], deals: dict[str, str | None]) -> list[str]:
+    """Events per behaviour for each split's bank, the two kinds' subtotals, and each bank's share and floor;
+    ``deals``: each split's ``behaviour_deal``."""
     rates = {split: per_behaviour(b) for split, b in banks.items()}
     labels = sorted({label for r in rates.values() for label in r}, key=_order)
     L = ["", "## Bank behaviour mixture (episodes with an event, per behaviour of the pool)", "",
-         "Each episode's behaviour is drawn uniformly from the pool; the share of episodes with an event, p, sets the "
-         "always-fire F1 2p / (1 + p). The issue asks for about half (here "
-         f"{pct(EVENT_SHARE_BAND[0])}-{pct(EVENT_SHARE_BAND[1])}%).", "",
+         f"Behaviours -- {_assignment(deals)}. The share of episodes with an event, p, sets the always-fire F1 "
+         f"2p / (1 + p); the issue asks for about half (here {pct(EVENT_SHARE_BAND[0])}-{pct(EVENT_SHARE_BAND[1])}%).",
+         "",
          "| behaviour | " + " | ".join(rates) + " |", "|---|" + "---|" * len(rates)]
     L += [f"| {label} | " + " | ".join(r[label].cell() if label in r else "-" for r in rates.values()) + " |"
           for label in labels]

@@ -19,7 +19,13 @@ from prismatic_cab.eval.core.results import E1Results, MethodId
 from prismatic_cab.eval.core.scores_io import read_scores
 from prismatic_cab.eval.core.switching import BPT_READOUTS
 from prismatic_cab.eval.detection.bank import Bank
-from prismatic_cab.study.bank_mixture import e1_by_kind, e1_by_kind_section, event_share, mixture_section
+from prismatic_cab.study.bank_mixture import (
+    behaviour_deal,
+    e1_by_kind,
+    e1_by_kind_section,
+    event_share,
+    mixture_section,
+)
 from prismatic_cab.study.claims import claims, e1_cell, e1_comparisons, method_key, pct, scripted_overrun, with_ci
 from prismatic_cab.study.levers import levers_section, load_levers
 from prismatic_cab.study.presets import BPT_METHODS, METHODS
@@ -418,7 +424,7 @@ def write_report(out: Path, command: str, commit: str, stages: dict[str, dict], 
     L += _training_part(out, records)
     L += bank_section(banks_from_json(records["banks"].summary, "stage banks: summary"), e1.groups)
     banks = {split: Bank.load(out / "banks" / split) for split in ("dev", "test")}
-    L += mixture_section(banks)
+    L += mixture_section(banks, {split: behaviour_deal(b) for split, b in banks.items()})
     L += e1_section(e1, status)
     L += e1_by_kind_section(e1_by_kind(read_scores(out / "e1" / "scores_test.jsonl"),
                                        CalibrationFile.load(out / "e1" / "calibration.json"), banks["test"],

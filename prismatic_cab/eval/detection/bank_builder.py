@@ -1,8 +1,10 @@
 """``build_bank``: roll out a behaviour pool with switching OFF for T_max steps per episode and record a bank.
 
 Per task, episode i gets the seed ``episode_seed(split, seed, i)`` (the split's own range, disjoint
-from training data and from the other split) and a behaviour drawn uniformly from the pool by a
-generator seeded with (seed, task, i), so a bank is a pure function of its settings. Pool entries:
+from training data and from the other split) and a behaviour dealt from the pool (``deal_behaviours``:
+an equal mixture by construction, every entry playing the same share of the episodes to one, where an
+independent draw per episode left the published banks at 30 expert and 18 policy episodes of 48), so a
+bank is a pure function of its settings. Pool entries:
 
 - ``expert:EPS`` -- the testbed's scripted expert with behaviour noise EPS (``make_expert(...,
   noise=EPS)``), the knob that makes failures (no-event episodes) occur;
@@ -64,6 +66,20 @@ def parse_behaviour(entry: str) -> tuple[str, str]:
     raise ValueError(f"behaviour {entry!r}: expected 'expert:EPS' or 'export:PATH'")
 
 
+#: how ``plan_bank`` assigns behaviours, kept in ``bank_settings.json``: a folder started under another rule is
+#: refused on resume instead of mixing two assignments in one bank
+BEHAVIOUR_DEAL = "round_robin_v1"
+
+
+def deal_behaviours(n_tasks: int, episodes_per_task: int, behaviours: list[str], seed: int) -> list[list[str]]:
+    """Per task, its episodes' behaviours: the pool in one order shuffled by ``seed``, dealt round-robin over the
+    bank's episodes task after task. Every entry then plays floor or ceil of N / P of the N episodes, and of each
+    task's n episodes floor or ceil of n / P (the equal mixture the paper's banks are, exact at every size)."""
+    order = np.random.default_rng([seed, zlib.crc32(b"behaviour deal")]).permutation(len(behaviours))
+    return [[behaviours[order[(k * episodes_per_task + i) % len(behaviours)]] for i in range(episodes_per_task)]
+            for k in range(n_tasks)]
+
+
 def plan_bank(split: str, tasks: list[str], episodes_per_task: int, behaviours: list[str], seed: int) -> list[dict]:
     """The bank's episodes (recording name, task, seed, behaviour) in a fixed order."""
     if split not in ("dev", "test"):
@@ -73,12 +89,11 @@ def plan_bank(split: str, tasks: list[str], episodes_per_task: int, behaviours: 
     for b in behaviours:
         parse_behaviour(b)
     plan = []
-    for task in tasks:
+    dealt = deal_behaviours(len(tasks), episodes_per_task, behaviours, seed)
+    for task, played in zip(tasks, dealt):
         get_task(task)
         group, target = task.split(":")
-        for i in range(episodes_per_task):
-            rng = np.random.default_rng([seed, zlib.crc32(task.encode()), i])
-            behaviour = behaviours[int(rng.integers(len(behaviours)))]
+        for i, behaviour in enumerate(played):
             run = f"-s{seed}" if seed else ""   # banks of one split with other base seeds never share a name
             plan.append({"recording": f"{split}/{group}-{target}{run}-{i:04d}", "task": task,
                          "seed": episode_seed(split, seed, i), "behaviour": behaviour})
@@ -131,7 +146,8 @@ def build_bank(out: str | Path, split: str, tasks: list[str], episodes_per_task:
     out = Path(out)
     progress = sys.stderr.isatty() if progress is None else progress
     settings = {"split": split, "tasks": list(tasks), "episodes_per_task": episodes_per_task,
-                "behaviour": list(behaviours), "seed": seed, "stride": stride, "horizon": horizon}
+                "behaviour": list(behaviours), "behaviour_deal": BEHAVIOUR_DEAL, "seed": seed, "stride": stride,
+                "horizon": horizon}
     plan = plan_bank(split, tasks, episodes_per_task, behaviours, seed)
     out.mkdir(parents=True, exist_ok=True)
     with hold_output_folder(out):

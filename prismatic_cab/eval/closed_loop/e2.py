@@ -35,7 +35,7 @@ this run has CD): then finished episodes are resumed and new tasks, exports or m
 otherwise the run is refused before anything is written, naming the file, line and first differing
 setting, and ``overwrite=True`` (``--overwrite true``) starts afresh: the E2 files there
 (``E2_ARTIFACTS``) are moved aside and deleted once the new run has succeeded (moved back if it is
-refused or fails). A line that is not a record (no ``key``, no ``settings``: written before
+refused or fails; ``util.replace_on_success``). A line that is not a record (no ``key``, no ``settings``: written before
 settings were recorded) or a key listed twice (two writers) is refused the same way.
 
 The folder is held (``util/folder_lock.hold_output_folder``) while it is written: a second E2 run
@@ -49,7 +49,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import shutil
 import sys
 from dataclasses import dataclass
 from functools import partial
@@ -71,6 +70,7 @@ from prismatic_cab.eval.exported.policy import EvalPolicy
 from prismatic_cab.sim.seeds import episode_seed
 from prismatic_cab.util.folder_lock import hold_output_folder
 from prismatic_cab.util.io import append_text, read_json_lines
+from prismatic_cab.util.replace_on_success import replaced_on_success
 
 EPISODES_FILE = "episodes.jsonl"
 REFERENCE_FILE = "reference.jsonl"
@@ -211,49 +211,9 @@ def run_e2(exports: list[str], out: str | Path, *, calibration: str | None, swit
                        switching=tuple(switching), exports={i.name: i for i in identities})
     job = _E2Job(out, run, calib, calibration, task_sets, episodes_per_task, videos_per_task, progress)
     out.mkdir(parents=True, exist_ok=True)
-    with hold_output_folder(out):
-        aside = _set_aside(out) if overwrite else None
-        try:
-            job.resume()
-            result = job.run(exports, identities)
-        except BaseException:
-            if aside is not None:   # a refused (or failed) --overwrite run leaves the old results as they were
-                _restore_aside(out, aside)
-            raise
-        if aside is not None:
-            shutil.rmtree(aside)
-        return result
-
-
-def _restore_aside(out: Path, aside: Path) -> None:
-    """Undo ``_set_aside``: this run's E2 files removed, the old ones moved back."""
-    _remove_artifacts(out)
-    for name in E2_ARTIFACTS:
-        if (aside / name).exists() or (aside / name).is_symlink():
-            (aside / name).rename(out / name)
-    aside.rmdir()
-
-
-def _remove_artifacts(folder: Path) -> None:
-    for name in E2_ARTIFACTS:
-        target = folder / name
-        if target.is_dir() and not target.is_symlink():
-            shutil.rmtree(target)
-        else:
-            target.unlink(missing_ok=True)
-
-
-def _set_aside(out: Path) -> Path:
-    """``--overwrite true``: move the folder's E2 files into ``OVERWRITTEN`` (deleted once this run succeeds,
-    moved back if it fails); the leftovers of an earlier overwrite that was killed are deleted first."""
-    aside = out / OVERWRITTEN
-    if aside.exists():
-        shutil.rmtree(aside)
-    aside.mkdir()
-    for name in E2_ARTIFACTS:
-        if (out / name).exists() or (out / name).is_symlink():
-            (out / name).rename(aside / name)
-    return aside
+    with hold_output_folder(out), replaced_on_success(out, E2_ARTIFACTS, OVERWRITTEN, overwrite):
+        job.resume()
+        return job.run(exports, identities)
 
 
 @dataclass(frozen=True)
